@@ -26,6 +26,11 @@ along the line from the remote centre to the point, which is checked free of oth
 (:func:`rcm_edu.teleop.attach`) casts the tip's path of every jog step against the targets the same
 way and stops it :data:`rcm_edu.teleop.SCENE_CLEARANCE` short of a surface.
 
+The camera rides on the needle, so after a move it sees little more than the target reached.
+While the needle rests, **look from home** (:meth:`ClickApp.look_from_home`) shows the frame the
+camera would see from the home pose, the needle staying where it is; a click on that frame is
+read from it (its depth and camera pose) like any other, so the next target can be any target.
+
 A click while the needle moves is **refused** (the status says so; click again once it stopped):
 the motion in progress is never replaced half-way. In a kernel the click handler starts the motion
 as an asyncio task on the kernel's event loop, stepping physics in chunks and yielding between
@@ -47,6 +52,7 @@ import numpy as np
 from ipyevents import Event
 from PIL import Image, ImageDraw
 
+from ._pybullet import pybullet
 from .camera import PinholeCamera, world_to_camera
 from .errors import InputError, NoSurfaceError, UnreachableError
 from .kinematics import ik, tip_position
@@ -73,6 +79,10 @@ RESOLUTIONS = {"1280×720": (1280, 720), "640×360": (640, 360)}
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "fastest": math.inf}
 VIEWS = ("RGB", "depth", "segmentation")
 LEG_NAMES = ("retract", "re-aim", "insert")
+#: The note beside the image: the camera rides on the needle, so after a move it sees what the needle reached.
+AIM_HINT = ("The camera rides on the needle: after a move it sees only what the needle reached. To aim at another "
+            "target, press <b>look from home</b> (the view from the home pose; the needle stays where it is and the "
+            "next click is read from that view) or <b>home</b> (the needle goes back).")
 
 
 # --------------------------------------------------------------------------------------------
@@ -221,7 +231,8 @@ class ClickApp:
     ----------
     sim : RCMSim
     frame : Frame
-        The frame on screen: clicks are read from it.
+        The frame on screen: clicks are read from it. The camera's frame at the robot's pose, or
+        after :meth:`look_from_home` the one from the home pose.
     widget : ipywidgets.VBox
         What a notebook displays.
     results : list of ClickResult
@@ -261,8 +272,10 @@ class ClickApp:
         self._marker: np.ndarray | None = None
         self._state = "idle"
         self._last: ClickResult | None = None
+        self._home_view = False  # the frame on screen is the home pose's (look_from_home)
         self._build_widgets()
         self.refresh()
+        self._update_status(None)  # the panel and its labels from the start: the layout does not move later
 
     # -- public -------------------------------------------------------------------------------
 
@@ -271,12 +284,41 @@ class ClickApp:
         """Whether the needle is moving (a click now is refused)."""
         return self._busy
 
+    @property
+    def home_view(self) -> bool:
+        """Whether the image shows the frame from the home pose (:meth:`look_from_home`), not the camera's now."""
+        return self._home_view
+
     def refresh(self) -> Frame:
-        """Render the camera, show the frame (it becomes :attr:`frame`) and the robot in the 3-D view."""
+        """Render the camera, show the frame (it becomes :attr:`frame`) and the robot in the 3-D view.
+
+        This is the live view: it ends a :meth:`look_from_home`.
+        """
         self.frame = self.sim.render()
+        self._set_home_view(False)
         self._show_frame()
         if self.viewer is not None:
             self.viewer.show(self.frame.q)
+        return self.frame
+
+    def look_from_home(self) -> Frame:
+        """Show the frame the camera would see from ``params.home``, the needle staying where it rests.
+
+        The robot is put at home for one render and back at once, its joint positions and velocities
+        restored exactly (no physics step runs in between), so nothing moves. The frame becomes
+        :attr:`frame`: the next click is read from it (its depth, intrinsics and camera pose) and the
+        needle goes from where it is to the clicked point. :meth:`refresh` (or any motion) returns to
+        the live view. Refused, with a message, while the needle moves.
+        """
+        if self._busy:
+            self._set_message("look from home: refused, the needle is moving; try again once it has stopped")
+            self._set_home_view(False)
+            return self.frame
+        self.frame = render_from(self.sim, self.sim.params.home)
+        self._set_home_view(True)
+        self._show_frame()
+        self._set_message("the image shows the view from the home pose (the needle has not moved): "
+                          "click any target in it")
         return self.frame
 
     def click(self, u, v) -> ClickResult:
@@ -579,6 +621,7 @@ class ClickApp:
     def _begin(self) -> None:
         self._busy = True
         self._enable_controls(False)
+        self._set_home_view(False)  # the frames shown while moving are live ones
         self._last_live = time.perf_counter()
 
     def _end(self, result: ClickResult) -> ClickResult:
@@ -620,8 +663,16 @@ class ClickApp:
         self.image.add_class("rcm-camera")
         self._events = Event(source=self.image, watched_events=["click"], prevent_default_action=True)
         self._events.on_dom_event(self.handle_event)
-        self.view = widgets.ToggleButtons(options=VIEWS, value="RGB", description="view")
+        self.view = widgets.ToggleButtons(options=VIEWS, value="RGB", style={"button_width": "7.5em"})
         self.view.observe(lambda change: self._show_frame(), names="value")
+        self.home_view_toggle = widgets.ToggleButton(
+            value=False, description="look from home", icon="eye",
+            tooltip="show the camera's view from the home pose (the needle stays): then click any target")
+        self.home_view_toggle.observe(self._on_home_view_toggle, names="value")
+        view_label = widgets.Label("view", layout=widgets.Layout(flex="0 0 auto", margin="0 0.5em 0 0"))
+        view_row = widgets.HBox([view_label, self.view, self.home_view_toggle],
+                                layout=widgets.Layout(flex_flow="row wrap", align_items="center"))
+        hint = widgets.HTML(f'<span style="font-size:90%;color:#555">{AIM_HINT}</span>')
         self.home_button = widgets.Button(description="home", icon="home", tooltip="move the needle to its home pose")
         self.home_button.on_click(lambda _: self._submit(self._home_steps()))
         self.targets_button = widgets.Button(description="new targets", tooltip="a new scene (the next seed)")
@@ -636,7 +687,7 @@ class ClickApp:
         self.resolution_menu.observe(lambda change: self.set_resolution(*change["new"]), names="value")
         self.status = widgets.HTML()
         self.status.add_class("rcm-status")
-        left = widgets.VBox([self.view, self.image], layout=widgets.Layout(width="58%"))
+        left = widgets.VBox([view_row, self.image, hint], layout=widgets.Layout(width="58%"))
         panes = [left]
         if self.viewer is not None:
             self.view3d = widgets.Output(layout=widgets.Layout(width="42%"))
@@ -645,13 +696,28 @@ class ClickApp:
         controls = widgets.HBox([self.home_button, self.targets_button, self.speed_menu, self.resolution_menu])
         title = widgets.HTML("<b>Click a target in the camera image: the needle tip goes there.</b>")
         self.widget = widgets.VBox([title, widgets.HBox(panes), controls, self.status])
-        self._owned = [self._events, self.image, self.view, self.home_button, self.targets_button, self.speed_menu,
-                       self.resolution_menu, self.status, title, controls, left, *panes[1:], self.widget.children[1],
-                       self.widget]
+        self._owned = [self._events, self.image, self.view, self.home_view_toggle, view_label, view_row, hint,
+                       self.home_button, self.targets_button, self.speed_menu, self.resolution_menu, self.status,
+                       title, controls, left, *panes[1:], self.widget.children[1], self.widget]
 
     def _enable_controls(self, enabled: bool) -> None:
-        for control in (self.home_button, self.targets_button, self.resolution_menu):
+        for control in (self.home_button, self.targets_button, self.resolution_menu, self.home_view_toggle):
             control.disabled = not enabled
+
+    def _set_home_view(self, on: bool) -> None:
+        """Record which frame is on screen and show it on the toggle (without running its handler)."""
+        self._home_view = on
+        if self.home_view_toggle.value != on:
+            self.home_view_toggle.unobserve(self._on_home_view_toggle, names="value")
+            self.home_view_toggle.value = on
+            self.home_view_toggle.observe(self._on_home_view_toggle, names="value")
+
+    def _on_home_view_toggle(self, change) -> None:
+        if change["new"]:
+            self.look_from_home()
+        else:
+            self.refresh()
+            self._set_message("the image shows the camera's view now")
 
     def _show_frame(self) -> None:
         if self.frame is None:
@@ -688,6 +754,8 @@ class ClickApp:
 
         rows = [
             ("state", "state", "moving" if self._busy else "idle", self._state if self._busy else ""),
+            ("image", "image", "from the home pose" if self._home_view else "the camera now",
+             "the needle rests elsewhere; clicks are read from this view" if self._home_view else ""),
             ("clicks", "clicks", str(clicks), "clicks and home moves so far, refused ones included"),
             ("pixel", "clicked pixel (u, v)", "" if r.pixel is None else f"{r.pixel[0]:.2f}, {r.pixel[1]:.2f}",
              f"px of the {self.frame.camera.width}x{self.frame.camera.height} frame on screen" if self.frame else ""),
@@ -703,12 +771,15 @@ class ClickApp:
             ("message", "message", r.message, ""),
         ]
         body = "".join(
-            f'<tr><th style="text-align:left;padding-right:1em;white-space:nowrap">{html.escape(label)}</th>'
-            f'<td data-field="{key}" style="padding-right:1em">{html.escape(value)}</td>'
-            f'<td style="color:#666;white-space:nowrap">{html.escape(unit)}</td></tr>'
+            f'<tr><th style="text-align:left;padding-right:1em;vertical-align:top">{html.escape(label)}</th>'
+            f'<td data-field="{key}" style="padding-right:1em;overflow-wrap:anywhere">{html.escape(value)}</td>'
+            f'<td style="color:#666">{html.escape(unit)}</td></tr>'
             for key, label, value, unit in rows
         )
-        self.status.value = f'<table class="rcm-status-table" style="font-size:90%;line-height:1.3">{body}</table>'
+        # Fixed column widths: what the cells hold never moves the layout.
+        columns = '<colgroup><col style="width:11em"><col style="width:50%"><col></colgroup>'
+        self.status.value = (f'<table class="rcm-status-table" style="font-size:90%;line-height:1.3;width:100%;'
+                             f'table-layout:fixed">{columns}{body}</table>')
 
     @staticmethod
     def _check_speed(speed) -> float:
@@ -720,6 +791,23 @@ class ClickApp:
 
 # --------------------------------------------------------------------------------------------
 # Pictures.
+
+
+def render_from(sim: RCMSim, q) -> Frame:
+    """The frame ``sim``'s camera would render with the robot at ``q``; the robot's state is left as it was.
+
+    The joints are put at ``q`` for the render and their positions and velocities restored
+    exactly afterwards; no physics step runs, so the world is as before the call.
+    """
+    q = sim.params.check_q(q)
+    client, robot, joints = sim.client, sim.robot_id, sim.joint_indices
+    saved = [state[:2] for state in pybullet.getJointStates(robot, joints, physicsClientId=client)]
+    try:
+        sim.reset(q)
+        return sim.render()
+    finally:
+        for j, (position, velocity) in zip(joints, saved, strict=True):
+            pybullet.resetJointState(robot, j, position, velocity, physicsClientId=client)
 
 
 def depth_image(frame: Frame) -> np.ndarray:

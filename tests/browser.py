@@ -11,7 +11,9 @@ Typical use::
         page.goto(url)
         image = wait_for(lambda: shot if enough(shot := screenshot(page)) else None, timeout=30)
 
-Servers a test starts bind 127.0.0.1 on :func:`free_port`.
+Servers a test starts bind 127.0.0.1 on :func:`free_port`. :func:`lab_server` starts JupyterLab
+with a token and :func:`run_all_in_lab` opens a notebook in it and runs all its cells, as a
+student's "Run All Cells" does (``scripts/widget_pictures.py`` uses both too).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import secrets
 import shutil
 import socket
 import tempfile
@@ -188,6 +191,103 @@ def voila_server(notebook, workdir, query: str = "", cwd=None, timeout: float = 
                 proc.kill()
                 proc.wait()
         print(f"--- tail of {log_path}:\n{log_tail(log_path)}")
+
+
+@contextlib.contextmanager
+def lab_server(root_dir, workdir, timeout: float = 120.0) -> Iterator[str]:
+    """Start JupyterLab on 127.0.0.1 serving ``root_dir`` with a token; yield its URL with ``?token=``.
+
+    Lab runs from this environment (so it reads the course's settings, e.g. no news pop-up) with
+    ``HOME=workdir`` (its user settings and runtime files go there) and writes ``workdir/lab.log``.
+    On exit it gets one SIGTERM, which shuts down its kernels and so their meshcat servers (two
+    SIGINTs would leave them orphaned); the log's tail is printed, which pytest shows on failure.
+    """
+    import signal
+    import subprocess
+    import sys
+
+    workdir = Path(workdir)
+    log_path = workdir / "lab.log"
+    lab = Path(sys.executable).with_name("jupyter-lab")
+    token = secrets.token_hex(16)
+    env = {**os.environ, "HOME": str(workdir)}
+    env.pop("JUPYTER_CONFIG_DIR", None)
+    root = ["--allow-root"] if os.geteuid() == 0 else []
+    proc = None
+    try:
+        for attempt in (1, 2):
+            port = free_port()
+            with open(log_path, "ab") as log:
+                log.write(f"--- rcm_edu tests: lab attempt {attempt} on port {port}\n".encode())
+                log.flush()
+                proc = subprocess.Popen(
+                    [str(lab), "--no-browser", "--ip=127.0.0.1", f"--port={port}", "--port-retries=0",
+                     f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={root_dir}",
+                     "--LabApp.expose_app_in_browser=True", *root],
+                    cwd=root_dir, env=env, stdout=log, stderr=subprocess.STDOUT,
+                )
+            url = f"http://127.0.0.1:{port}"
+            wait_for(lambda p=proc, u=url: p.poll() is not None or _answers(f"{u}/api/kernelspecs"), timeout,
+                     interval=0.2, message=f"{url} to answer")
+            if proc.poll() is None:
+                break
+            if attempt == 2:
+                pytest.fail(f"jupyter-lab exited with code {proc.returncode} twice; its log:\n{log_tail(log_path)}")
+        yield f"{url}/lab?token={token}"
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        print(f"--- tail of {log_path}:\n{log_tail(log_path)}")
+
+
+#: JavaScript: whether the current notebook's kernel exists and is idle.
+_KERNEL_IDLE = """() => {
+  const panel = window.jupyterapp && window.jupyterapp.shell.currentWidget;
+  const kernel = panel && panel.sessionContext && panel.sessionContext.session && panel.sessionContext.session.kernel;
+  return !!kernel && kernel.connectionStatus === "connected" && panel.sessionContext.kernelDisplayStatus === "idle";
+}"""
+#: JavaScript: whether every code cell of the current notebook has run (an execution count, none pending).
+_ALL_RUN = """() => {
+  const panel = window.jupyterapp.shell.currentWidget;
+  return panel.content.widgets.every(c => c.model.type !== "code" || (c.model.executionCount !== null
+         && !c.node.querySelector(".jp-InputPrompt").textContent.includes("*")));
+}"""
+
+#: JavaScript: the first error output of the current notebook ("ename: evalue"), or "".
+_FIRST_ERROR = """() => {
+  const cells = window.jupyterapp.shell.currentWidget.content.widgets;
+  for (const cell of cells) {
+    if (cell.model.type !== "code") continue;
+    for (const out of cell.model.outputs.toJSON()) {
+      if (out.output_type === "error") return `${out.ename}: ${out.evalue}`;
+    }
+  }
+  return "";
+}"""
+
+
+def run_all_in_lab(page, lab_url: str, notebook: str, timeout: float = 600.0) -> None:
+    """Open ``notebook`` (a path under Lab's root) in ``page``, run all its cells and wait until they have run.
+
+    Waits for the kernel to exist and be idle first (the toolbar can say idle before it exists),
+    then runs ``notebook:run-all-cells`` as the menu does; returns once every code cell has an
+    execution count and the kernel is idle again. Fails the test on a cell error.
+    """
+    base, query = lab_url.split("/lab?")
+    page.goto(f"{base}/lab/tree/{notebook}?{query}&reset", timeout=120_000)
+    page.wait_for_function("() => window.jupyterapp && window.jupyterapp.shell.currentWidget", timeout=120_000)
+    wait_for(lambda: page.evaluate(_KERNEL_IDLE), timeout=120, interval=0.5, message="the notebook's kernel")
+    page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
+    wait_for(lambda: page.evaluate(_ALL_RUN) and page.evaluate(_KERNEL_IDLE), timeout=timeout, interval=1.0,
+             message=f"every cell of {notebook} to run")
+    error = page.evaluate(_FIRST_ERROR)
+    if error:
+        pytest.fail(f"{notebook}: a cell raised: {error}")
 
 
 def _answers(url: str) -> bool:

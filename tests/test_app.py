@@ -18,7 +18,7 @@ import pytest
 from oracles import exact_points, ray_hits
 from PIL import Image
 
-from rcm_edu import CameraSpec, RCMParams, RCMSim, fk, ik, tip_position
+from rcm_edu import CameraSpec, RCMParams, RCMSim, camera_pose, fk, ik, tip_position
 from rcm_edu.app import APPROACH_DEPTH, ClickApp, approach_waypoints, centre_pixel, css_to_pixel
 from rcm_edu.scene import Box, Scene, default_scene
 
@@ -376,6 +376,47 @@ def test_controls_home_new_targets_resolution_and_views(small_app):
     assert np.abs(seg[v, u] - 255 * np.array(app.sim.scene.targets[0].rgba[:3])).max() < 40
     app.view.value = "RGB"
     assert np.abs(decode(app.image.value).astype(int) - rgb).mean() < 2
+
+
+STATUS_FIELDS = ("state", "image", "clicks", "pixel", "body", "depth", "p_cam", "p_world", "q_target", "tip", "error",
+                 "message")
+
+
+def test_the_status_panel_shows_every_field_and_label_before_the_first_click(small_app):
+    app = small_app
+    assert app.results == []
+    for name in STATUS_FIELDS:
+        status_field(app, name)  # raises when the field is missing
+    for label in ("clicked pixel (u, v)", "world point", "tip (PyBullet)", "tip error"):
+        assert f">{label}</th>" in app.status.value
+    assert status_field(app, "state") == "idle" and status_field(app, "clicks") == "0"
+    assert status_field(app, "pixel") == "" and status_field(app, "tip") == ""
+
+
+def test_look_from_home_shows_the_home_view_without_moving_the_needle_and_a_click_on_it_reaches_any_target(small_app):
+    app = small_app
+    red, blue = app.sim.target_ids[0], app.sim.target_ids[2]
+    assert app.click(*centre_pixel(app.frame, red)).ok
+    assert blue not in app.frame.seg  # after the move the camera no longer sees the blue box
+    q, qd = app.sim.q, app.sim.qd
+    app.home_view_toggle.value = True  # the button in the page
+    assert app.home_view and status_field(app, "image") == "from the home pose"
+    np.testing.assert_array_equal(app.sim.q, q)  # the needle has not moved, not even its velocities
+    np.testing.assert_array_equal(app.sim.qd, qd)
+    frame = app.frame
+    np.testing.assert_allclose(frame.T_world_cam, camera_pose(P.home, P), atol=1e-6)  # PyBullet's camera link vs fk
+    u, v = centre_pixel(frame, blue)
+    exact, who = exact_points(frame, app.sim.scene, np.array([u]), np.array([v]))
+    assert who[0] == 3  # shape 0 is the table, then the targets in order
+    result = app.handle_event(click_event(u, v, frame.camera, displayed=(640.0, 360.0)))
+    assert result.ok and result.body == "blue box", result.message
+    np.testing.assert_allclose(result.q_start, q)  # it started from where the needle rested
+    assert np.linalg.norm(app.sim.tip_position() - exact[0]) < 1e-3
+    assert not app.home_view and not app.home_view_toggle.value  # the live view again
+    assert status_field(app, "image") == "the camera now"
+    app.home_view_toggle.value = True
+    app.home_view_toggle.value = False  # back to the live view by hand
+    assert not app.home_view and app.frame.T_world_cam == pytest.approx(app.sim.camera_pose(), abs=1e-12)
 
 
 # --- the headless demo -----------------------------------------------------------------------------------
