@@ -1,5 +1,9 @@
 """Course plumbing: the test-mode flag the notebooks read, and the student version of the notebooks.
 
+A committed notebook holds no widget state: a widget shows only once its cell has run, and a
+picture attached to the markdown cell above it shows what it will look like
+(``scripts/widget_pictures.py``). The student version drops widget state too.
+
 Exercise cells carry the cell tag ``solution`` and hold the answer between the lines
 ``# BEGIN SOLUTION`` and ``# END SOLUTION``. The student version keeps everything else and
 puts ``raise NotImplementedError`` in place of each answer; the checkers in
@@ -31,6 +35,21 @@ def in_test_mode() -> bool:
     return os.environ.get(TEST_MODE_VARIABLE) == "1"
 
 
+def close_when_testing(*things) -> bool:
+    """Close each of ``things`` (apps, teleops, viewers, sims: anything with ``close()``) under the test suite only.
+
+    A notebook's last cell calls it on its live widgets: under nbval nobody drives them, so they
+    and their servers are freed; for a student (and "Run All Cells") they stay live, and the text
+    says how to free them by hand (``app.close()``; shutting the kernel down does it too).
+    Returns whether it closed them.
+    """
+    if not in_test_mode():
+        return False
+    for thing in things:
+        thing.close()
+    return True
+
+
 def strip_solutions(source: str) -> str:
     """Replace every ``# BEGIN SOLUTION`` ... ``# END SOLUTION`` block by ``raise NotImplementedError``.
 
@@ -43,7 +62,10 @@ def strip_solutions(source: str) -> str:
 
 
 def student_notebook(notebook: dict) -> dict:
-    """The student version of a notebook (nbformat JSON as a dict): answers removed, outputs cleared."""
+    """The student version of a notebook (nbformat JSON as a dict): answers removed, outputs and widget state cleared.
+
+    Markdown cells are kept as they are, with their attachments (the pictures of the widgets).
+    """
     cells = []
     for cell in notebook["cells"]:
         cell = dict(cell)
@@ -53,7 +75,8 @@ def student_notebook(notebook: dict) -> dict:
                 source = strip_solutions(source)
             cell.update(source=source, outputs=[], execution_count=None)
         cells.append(cell)
-    return {**notebook, "cells": cells}
+    metadata = {key: value for key, value in notebook.get("metadata", {}).items() if key != "widgets"}
+    return {**notebook, "metadata": metadata, "cells": cells}
 
 
 def write_student_version(source_dir: Path, out_dir: Path, overwrite: bool = False) -> dict[Path, bool]:

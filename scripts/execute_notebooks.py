@@ -10,8 +10,13 @@ compares). Then what is volatile or machine-bound is removed before the notebook
 - execution timestamps in cell metadata (they change every run);
 - the widget state in the notebook's metadata and the widget views in cell outputs: a
   committed notebook holds no widget state (a picture in the markdown above each live widget
-  shows what the cell will display). A cell that displays a widget must carry
-  ``# NBVAL_IGNORE_OUTPUT`` with a reason, since its stored output is then empty.
+  shows what the cell will display);
+- outputs that frame a page of a server on this machine's loopback (``viewer.cell()``'s
+  ``<iframe src="http://127.0.0.1:7000/...">``): that server lives as long as the kernel, so
+  stored, the frame is blank forever (the picture above the cell shows the view instead).
+
+A cell whose widget or live frame was removed must carry ``# NBVAL_IGNORE_OUTPUT`` with a
+reason, since its stored output is then empty.
 
 Consecutive prints to one stream are merged into one output. Execution counts come out
 1, 2, 3, ... since every cell runs once, in order.
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -35,11 +41,25 @@ ROOT = Path(__file__).resolve().parent.parent
 WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
 IGNORE_MARKER = "NBVAL_IGNORE_OUTPUT"
 CELL_TIMEOUT_S = 600
+#: An iframe whose page is served on this machine's loopback interface (by the kernel's process).
+LOOPBACK_IFRAME = re.compile(r"<iframe\b[^>]*\bsrc=[\"']?https?://(127\.0\.0\.1|localhost|\[::1\])[:/]", re.I)
 
 
 def shows_a_widget(output: dict) -> bool:
     """True for a display or result output that is a widget view."""
     return WIDGET_VIEW in output.get("data", {})
+
+
+def frames_a_live_server(output: dict) -> bool:
+    """True for an HTML output that frames a page served on the loopback (blank once the kernel is gone).
+
+    >>> frames_a_live_server({"data": {"text/html": '<iframe width="100%" src="http://127.0.0.1:7000/static/">'}})
+    True
+    >>> frames_a_live_server({"data": {"text/html": '<iframe srcdoc="&lt;html&gt;..." style="border: 0">'}})
+    False
+    """
+    page = output.get("data", {}).get("text/html", "")
+    return bool(LOOPBACK_IFRAME.search("".join(page) if isinstance(page, list) else page))
 
 
 def coalesce_streams(outputs: list) -> list:
@@ -56,10 +76,10 @@ def coalesce_streams(outputs: list) -> list:
 
 
 def strip_volatile(notebook: nbformat.NotebookNode) -> list[str]:
-    """Remove timestamps, widget state and widget views in place; return the problems found.
+    """Remove timestamps, widget state, widget views and live frames in place; return the problems found.
 
-    A problem is a cell whose widget output was removed but which nbval would still compare
-    (no ``# NBVAL_IGNORE_OUTPUT`` in its source).
+    A problem is a cell whose widget or live-frame output was removed but which nbval would still
+    compare (no ``# NBVAL_IGNORE_OUTPUT`` in its source).
     """
     problems = []
     notebook.metadata.pop("widgets", None)
@@ -67,9 +87,10 @@ def strip_volatile(notebook: nbformat.NotebookNode) -> list[str]:
         cell.metadata.pop("execution", None)
         if cell.cell_type != "code":
             continue
-        kept = [output for output in cell.outputs if not shows_a_widget(output)]
+        kept = [output for output in cell.outputs if not (shows_a_widget(output) or frames_a_live_server(output))]
         if len(kept) != len(cell.outputs) and IGNORE_MARKER not in cell.source:
-            problems.append(f"cell {index} displays a widget but has no '# {IGNORE_MARKER}: <reason>' line")
+            problems.append(f"cell {index} displays a widget or a live frame but has no "
+                            f"'# {IGNORE_MARKER}: <reason>' line")
         cell.outputs = coalesce_streams(kept)
     return problems
 

@@ -8,7 +8,7 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from rcm_edu.course import SOLUTION_TAG, student_notebook, write_student_version
+from rcm_edu.course import SOLUTION_TAG, close_when_testing, student_notebook, write_student_version
 
 NOTEBOOK_DIR = Path(__file__).parent.parent / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
@@ -35,6 +35,42 @@ def test_every_notebook_has_exercises_whose_answers_the_student_version_removes(
         assert answer.strip() and answer not in stripped["source"]
         assert 'raise NotImplementedError("your code here")' in stripped["source"]
     assert all(not c.get("outputs") for c in student["cells"] if c["cell_type"] == "code")
+
+
+KERNEL = {"name": "python3", "display_name": "Python 3", "language": "python"}
+
+
+def test_the_student_version_drops_widget_state_and_keeps_the_pictures_of_the_widgets():
+    widget_state = {"application/vnd.jupyter.widget-state+json": {"state": {"abc": {"model_name": "VBoxModel"}}}}
+    view = {"output_type": "display_data", "metadata": {},
+            "data": {"application/vnd.jupyter.widget-view+json": {"model_id": "abc", "version_major": 2}}}
+    picture = {"app.png": {"image/png": "iVBORw0KGgo="}}
+    nb = nbformat.v4.new_notebook(metadata={"widgets": widget_state, "kernelspec": KERNEL}, cells=[
+        nbformat.v4.new_markdown_cell("![the app](attachment:app.png)", attachments=picture),
+        nbformat.v4.new_code_cell("app.widget", outputs=[nbformat.from_dict(view)], execution_count=4),
+    ])
+    student = student_notebook(json.loads(nbformat.writes(nb)))
+    assert "widgets" not in student["metadata"] and student["metadata"]["kernelspec"] == KERNEL
+    assert student["cells"][0]["attachments"] == picture
+    assert student["cells"][1]["outputs"] == [] and student["cells"][1]["execution_count"] is None
+    nbformat.validate(nbformat.from_dict(student))
+
+
+class Closable:
+    closed = False
+
+    def close(self):
+        self.closed = True
+
+
+def test_close_when_testing_closes_only_under_the_test_suite(monkeypatch):
+    from rcm_edu.course import TEST_MODE_VARIABLE
+
+    things = Closable(), Closable()
+    monkeypatch.delenv(TEST_MODE_VARIABLE)
+    assert close_when_testing(*things) is False and not any(t.closed for t in things)  # a student's run: still live
+    monkeypatch.setenv(TEST_MODE_VARIABLE, "1")
+    assert close_when_testing(*things) is True and all(t.closed for t in things)
 
 
 # 03 and 06 also run to the end (checked once: 28 s and 23 s on 2 busy cores); the test below guards them cheaply.
