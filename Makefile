@@ -4,6 +4,9 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The course's JupyterLab defaults (no "official Jupyter news?" pop-up, no update check), installed
+# into the environment's own settings, so the user's home is not touched.
+LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings/overrides.d/rcm_edu.json
 
 .PHONY: install lab test bench app demo generate student clean
 
@@ -15,12 +18,15 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[test]"
 	touch $@
 
-install: $(STAMP)
+$(LAB_SETTINGS): jupyter/lab-overrides.json | $(STAMP)
+	install -D -m 644 $< $@
 
-lab: $(STAMP)
+install: $(STAMP) $(LAB_SETTINGS)
+
+lab: $(STAMP) $(LAB_SETTINGS)
 	$(BIN)/jupyter lab --no-browser --ip=127.0.0.1 --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
 
-test: $(STAMP)
+test: $(STAMP) $(LAB_SETTINGS)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 

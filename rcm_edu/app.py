@@ -663,7 +663,7 @@ class ClickApp:
         self.image.add_class("rcm-camera")
         self._events = Event(source=self.image, watched_events=["click"], prevent_default_action=True)
         self._events.on_dom_event(self.handle_event)
-        self.view = widgets.ToggleButtons(options=VIEWS, value="RGB", style={"button_width": "7.5em"})
+        self.view = widgets.ToggleButtons(options=VIEWS, value="RGB", style={"button_width": "auto"})
         self.view.observe(lambda change: self._show_frame(), names="value")
         self.home_view_toggle = widgets.ToggleButton(
             value=False, description="look from home", icon="eye",
@@ -672,7 +672,7 @@ class ClickApp:
         view_label = widgets.Label("view", layout=widgets.Layout(flex="0 0 auto", margin="0 0.5em 0 0"))
         view_row = widgets.HBox([view_label, self.view, self.home_view_toggle],
                                 layout=widgets.Layout(flex_flow="row wrap", align_items="center"))
-        hint = widgets.HTML(f'<span style="font-size:90%;color:#555">{AIM_HINT}</span>')
+        hint = widgets.HTML(f'<div style="font-size:90%;line-height:1.35;color:#555">{AIM_HINT}</div>')
         self.home_button = widgets.Button(description="home", icon="home", tooltip="move the needle to its home pose")
         self.home_button.on_click(lambda _: self._submit(self._home_steps()))
         self.targets_button = widgets.Button(description="new targets", tooltip="a new scene (the next seed)")
@@ -777,7 +777,7 @@ class ClickApp:
             for key, label, value, unit in rows
         )
         # Fixed column widths: what the cells hold never moves the layout.
-        columns = '<colgroup><col style="width:11em"><col style="width:50%"><col></colgroup>'
+        columns = '<colgroup><col style="width:13em"><col style="width:50%"><col></colgroup>'
         self.status.value = (f'<table class="rcm-status-table" style="font-size:90%;line-height:1.3;width:100%;'
                              f'table-layout:fixed">{columns}{body}</table>')
 

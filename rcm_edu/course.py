@@ -35,19 +35,17 @@ def in_test_mode() -> bool:
     return os.environ.get(TEST_MODE_VARIABLE) == "1"
 
 
-def close_when_testing(*things) -> bool:
+def close_when_testing(*things) -> None:
     """Close each of ``things`` (apps, teleops, viewers, sims: anything with ``close()``) under the test suite only.
 
     A notebook's last cell calls it on its live widgets: under nbval nobody drives them, so they
     and their servers are freed; for a student (and "Run All Cells") they stay live, and the text
     says how to free them by hand (``app.close()``; shutting the kernel down does it too).
-    Returns whether it closed them.
+    It returns None, so a cell that ends with it shows no result.
     """
-    if not in_test_mode():
-        return False
-    for thing in things:
-        thing.close()
-    return True
+    if in_test_mode():
+        for thing in things:
+            thing.close()
 
 
 def strip_solutions(source: str) -> str:

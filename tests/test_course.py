@@ -68,9 +68,11 @@ def test_close_when_testing_closes_only_under_the_test_suite(monkeypatch):
 
     things = Closable(), Closable()
     monkeypatch.delenv(TEST_MODE_VARIABLE)
-    assert close_when_testing(*things) is False and not any(t.closed for t in things)  # a student's run: still live
+    close_when_testing(*things)
+    assert not any(t.closed for t in things)  # a student's run: still live
     monkeypatch.setenv(TEST_MODE_VARIABLE, "1")
-    assert close_when_testing(*things) is True and all(t.closed for t in things)
+    close_when_testing(*things)
+    assert all(t.closed for t in things)
 
 
 # 03 and 06 also run to the end (checked once: 28 s and 23 s on 2 busy cores); the test below guards them cheaply.
