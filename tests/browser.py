@@ -271,23 +271,43 @@ _FIRST_ERROR = """() => {
 }"""
 
 
-def run_all_in_lab(page, lab_url: str, notebook: str, timeout: float = 600.0) -> None:
-    """Open ``notebook`` (a path under Lab's root) in ``page``, run all its cells and wait until they have run.
-
-    Waits for the kernel to exist and be idle first (the toolbar can say idle before it exists),
-    then runs ``notebook:run-all-cells`` as the menu does; returns once every code cell has an
-    execution count and the kernel is idle again. Fails the test on a cell error.
-    """
+def open_in_lab(page, lab_url: str, notebook: str) -> None:
+    """Open ``notebook`` (a path under Lab's root) in ``page`` and wait until its kernel exists and is idle
+    (the toolbar can say idle before the kernel exists)."""
     base, query = lab_url.split("/lab?")
     page.goto(f"{base}/lab/tree/{notebook}?{query}&reset", timeout=120_000)
     page.wait_for_function("() => window.jupyterapp && window.jupyterapp.shell.currentWidget", timeout=120_000)
     wait_for(lambda: page.evaluate(_KERNEL_IDLE), timeout=120, interval=0.5, message="the notebook's kernel")
+
+
+def run_all_in_lab(page, lab_url: str, notebook: str, timeout: float = 600.0) -> None:
+    """Open ``notebook`` in ``page``, run all its cells as "Run All Cells" does, and wait until they have run.
+
+    Returns once every code cell has an execution count and the kernel is idle again; fails the
+    test on a cell error.
+    """
+    open_in_lab(page, lab_url, notebook)
     page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
     wait_for(lambda: page.evaluate(_ALL_RUN) and page.evaluate(_KERNEL_IDLE), timeout=timeout, interval=1.0,
              message=f"every cell of {notebook} to run")
     error = page.evaluate(_FIRST_ERROR)
     if error:
         pytest.fail(f"{notebook}: a cell raised: {error}")
+
+
+def run_cell_in_lab(page, index: int, timeout: float = 600.0) -> None:
+    """Run cell ``index`` of the notebook open in ``page`` (as Shift+Enter without moving on) and wait for it."""
+    page.evaluate("""(i) => { const panel = window.jupyterapp.shell.currentWidget;
+                             panel.content.activeCellIndex = i;
+                             window.jupyterapp.commands.execute('notebook:run-cell'); }""", index)
+    done = """(i) => { const cell = window.jupyterapp.shell.currentWidget.content.widgets[i];
+                      return cell.model.type !== "code" || (cell.model.executionCount !== null
+                             && !cell.node.querySelector(".jp-InputPrompt").textContent.includes("*")); }"""
+    wait_for(lambda: page.evaluate(done, index) and page.evaluate(_KERNEL_IDLE), timeout=timeout, interval=0.3,
+             message=f"cell {index} to run")
+    error = page.evaluate(_FIRST_ERROR)
+    if error:
+        pytest.fail(f"cell {index} raised: {error}")
 
 
 def _answers(url: str) -> bool:
