@@ -798,6 +798,13 @@ def render_from(sim: RCMSim, q) -> Frame:
 
     The joints are put at ``q`` for the render and their positions and velocities restored
     exactly afterwards; no physics step runs, so the world is as before the call.
+
+    >>> with RCMSim(camera=CameraSpec(160, 90)) as sim:
+    ...     sim.reset([0.5, -0.8, 0.25])
+    ...     q = sim.q
+    ...     frame = render_from(sim, sim.params.home)
+    ...     bool(np.array_equal(sim.q, q)), bool(np.allclose(frame.q, sim.params.home))
+    (True, True)
     """
     q = sim.params.check_q(q)
     client, robot, joints = sim.client, sim.robot_id, sim.joint_indices

@@ -41,7 +41,7 @@ from browser import browser_page, lab_server, open_in_lab, require_chromium, run
 PICTURE = re.compile(r"\(attachment:(live-[\w-]+\.jpg)\)")
 #: The stored pictures' width at most, px, and their JPEG quality: tens of KB each.
 WIDTH, QUALITY = 720, 80
-VIEWPORT = (1400, 1000)
+VIEWPORT = (1400, 1800)  # tall enough for the tallest output (the app with its teleop panel)
 #: How long three.js gets to draw a meshcat view once its canvas exists, s (a picture, not a test).
 DRAW_TIME = 4.0
 
