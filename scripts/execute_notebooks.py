@@ -15,8 +15,9 @@ compares). Then what is volatile or machine-bound is removed before the notebook
   ``<iframe src="http://127.0.0.1:7000/...">``): that server lives as long as the kernel, so
   stored, the frame is blank forever (the picture above the cell shows the view instead).
 
-A cell whose widget or live frame was removed must carry ``# NBVAL_IGNORE_OUTPUT`` with a
-reason, since its stored output is then empty.
+A cell whose widget or live frame was removed must carry the line ``# NBVAL_IGNORE_OUTPUT``
+(alone on its line, as nbval reads it) and a comment saying why, since its stored output is
+then empty.
 
 Consecutive prints to one stream are merged into one output. Execution counts come out
 1, 2, 3, ... since every cell runs once, in order.
@@ -33,6 +34,7 @@ from pathlib import Path
 
 import nbformat
 from nbclient import NotebookClient
+from nbval.plugin import find_comment_markers
 
 from rcm_edu.course import TEST_MODE_VARIABLE
 
@@ -48,6 +50,17 @@ LOOPBACK_IFRAME = re.compile(r"<iframe\b[^>]*\bsrc=[\"']?https?://(127\.0\.0\.1|
 def shows_a_widget(output: dict) -> bool:
     """True for a display or result output that is a widget view."""
     return WIDGET_VIEW in output.get("data", {})
+
+
+def ignores_output(source: str) -> bool:
+    """Whether nbval leaves the cell's outputs unchecked (its own reading of the comment markers).
+
+    >>> ignores_output("# NBVAL_IGNORE_OUTPUT\\n# (a live widget)\\napp.widget")
+    True
+    >>> ignores_output("# NBVAL_IGNORE_OUTPUT: a live widget\\napp.widget")  # nbval does not read this one
+    False
+    """
+    return dict(find_comment_markers(source)).get("check") is False
 
 
 def frames_a_live_server(output: dict) -> bool:
@@ -88,9 +101,9 @@ def strip_volatile(notebook: nbformat.NotebookNode) -> list[str]:
         if cell.cell_type != "code":
             continue
         kept = [output for output in cell.outputs if not (shows_a_widget(output) or frames_a_live_server(output))]
-        if len(kept) != len(cell.outputs) and IGNORE_MARKER not in cell.source:
-            problems.append(f"cell {index} displays a widget or a live frame but has no "
-                            f"'# {IGNORE_MARKER}: <reason>' line")
+        if len(kept) != len(cell.outputs) and not ignores_output(cell.source):
+            problems.append(f"cell {index} displays a widget or a live frame but has no '# {IGNORE_MARKER}' "
+                            "line (alone on its line) with a comment saying why")
         cell.outputs = coalesce_streams(kept)
     return problems
 

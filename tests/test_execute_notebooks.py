@@ -4,6 +4,7 @@ import importlib.util
 from pathlib import Path
 
 import nbformat
+import pytest
 
 SCRIPT = Path(__file__).parent.parent / "scripts" / "execute_notebooks.py"
 spec = importlib.util.spec_from_file_location("execute_notebooks", SCRIPT)
@@ -24,8 +25,7 @@ SNAPSHOT = {"output_type": "display_data", "metadata": {},
 PRINT = {"output_type": "stream", "name": "stdout", "text": "tip within 1 mm: True\n"}
 
 
-def notebook(ignore: bool):
-    marker = "# NBVAL_IGNORE_OUTPUT: a live view\n" if ignore else ""
+def notebook(marker: str):
     return nbformat.from_dict({
         "nbformat": 4, "nbformat_minor": 5,
         "metadata": {"widgets": {"application/vnd.jupyter.widget-state+json": {"state": {}}}},
@@ -40,7 +40,7 @@ def notebook(ignore: bool):
 
 
 def test_widget_state_widget_views_and_frames_of_loopback_servers_are_stripped_and_the_rest_kept():
-    nb = notebook(ignore=True)
+    nb = notebook("# NBVAL_IGNORE_OUTPUT\n# (a live view)\n")
     assert execute_notebooks.strip_volatile(nb) == []
     assert "widgets" not in nb.metadata and "execution" not in nb.cells[0].metadata
     assert nb.cells[0].outputs == [] and nb.cells[1].outputs == []
@@ -48,7 +48,8 @@ def test_widget_state_widget_views_and_frames_of_loopback_servers_are_stripped_a
     nbformat.validate(nb)
 
 
-def test_a_stripped_cell_nbval_would_still_compare_is_reported():
-    problems = execute_notebooks.strip_volatile(notebook(ignore=False))
+@pytest.mark.parametrize("marker", ["", "# NBVAL_IGNORE_OUTPUT: a live view (nbval does not read this form)\n"])
+def test_a_stripped_cell_nbval_would_still_compare_is_reported(marker):
+    problems = execute_notebooks.strip_volatile(notebook(marker))
     assert len(problems) == 2 and problems[0].startswith("cell 0 ") and problems[1].startswith("cell 1 ")
     assert all("NBVAL_IGNORE_OUTPUT" in p for p in problems)
