@@ -659,7 +659,9 @@ class ClickApp:
     # -- widgets ------------------------------------------------------------------------------
 
     def _build_widgets(self) -> None:
-        self.image = widgets.Image(format="jpeg", layout=widgets.Layout(width="100%", height="auto"))
+        # No margin: a 100 % wide image with ipywidgets' 2 px margins overflows its pane, which the browser then
+        # scrolls by 2 px when the image is clicked or brought into view (and the "view" label loses its "v").
+        self.image = widgets.Image(format="jpeg", layout=widgets.Layout(width="100%", height="auto", margin="0"))
         self.image.add_class("rcm-camera")
         self._events = Event(source=self.image, watched_events=["click"], prevent_default_action=True)
         self._events.on_dom_event(self.handle_event)
@@ -687,7 +689,7 @@ class ClickApp:
         self.resolution_menu.observe(lambda change: self.set_resolution(*change["new"]), names="value")
         self.status = widgets.HTML()
         self.status.add_class("rcm-status")
-        left = widgets.VBox([view_row, self.image, hint], layout=widgets.Layout(width="58%"))
+        left = widgets.VBox([view_row, self.image, hint], layout=widgets.Layout(width="58%", overflow="hidden"))
         panes = [left]
         if self.viewer is not None:
             self.view3d = widgets.Output(layout=widgets.Layout(width="42%"))

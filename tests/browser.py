@@ -199,6 +199,7 @@ def lab_server(root_dir, workdir, timeout: float = 120.0) -> Iterator[str]:
 
     Lab runs from this environment (so it reads the course's settings, e.g. no news pop-up) with
     ``HOME=workdir`` (its user settings and runtime files go there) and writes ``workdir/lab.log``.
+    Its kernels are not in test mode (:func:`rcm_edu.course.in_test_mode`): they run as a student's.
     On exit it gets one SIGTERM, which shuts down its kernels and so their meshcat servers (two
     SIGINTs would leave them orphaned); the log's tail is printed, which pytest shows on failure.
     """
@@ -210,8 +211,11 @@ def lab_server(root_dir, workdir, timeout: float = 120.0) -> Iterator[str]:
     log_path = workdir / "lab.log"
     lab = Path(sys.executable).with_name("jupyter-lab")
     token = secrets.token_hex(16)
+    from rcm_edu.course import TEST_MODE_VARIABLE
+
     env = {**os.environ, "HOME": str(workdir)}
     env.pop("JUPYTER_CONFIG_DIR", None)
+    env.pop(TEST_MODE_VARIABLE, None)  # the kernels run as a student's do, not as under nbval
     root = ["--allow-root"] if os.geteuid() == 0 else []
     proc = None
     try:
