@@ -4,6 +4,9 @@ import psutil
 import pytest
 from processes import meshcat_servers
 
+# Notebooks that tests read as data (never run): not for nbval.
+collect_ignore = ["fixtures"]
+
 
 @pytest.fixture(scope="session", autouse=True)
 def no_meshcat_server_outlives_the_session():
