@@ -23,6 +23,8 @@ A printed number is a bound, not a measurement, and passes when it
   package's exercise checkers print).
 
 Cells marked ``# NBVAL_IGNORE_OUTPUT`` are scanned too: their stored output is what a student reads.
+Each such marker stands alone on its line (nbval reads nothing else as the marker) and the comment
+line after it says why the output is not compared.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ FLOAT32_NOISE_LEVEL = 1e-6
 NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\w.])")
 BOUND_SIGN = re.compile(r"(?:<|>|<=|>=|≤|≥)\s*$")
 IGNORE_MARKER = re.compile(r"#\s*NBVAL_IGNORE_OUTPUT(?P<rest>.*)")
-REASON = re.compile(r"^:\s*\S")
+REASON = re.compile(r"^\s*#\s*\S")
 
 
 @dataclass(frozen=True)
@@ -119,15 +121,26 @@ def rounding_noise(path: Path) -> list[Finding]:
 
 
 def markers_without_reason(path: Path) -> list[str]:
-    """Every ``# NBVAL_IGNORE_OUTPUT`` line of a notebook that does not go on ``: <reason>``."""
-    notebook = json.loads(path.read_text(encoding="utf-8"))
+    """Every ``# NBVAL_IGNORE_OUTPUT`` of a notebook that does not say why on the comment line after it.
+
+    The marker must stand alone on its line: nbval 0.11 compares the whole comment, so
+    ``# NBVAL_IGNORE_OUTPUT: why`` is not a marker to it and the cell's output would be compared.
+    """
     name = path.relative_to(ROOT).as_posix()
+    notebook = json.loads(path.read_text(encoding="utf-8"))
     bare = []
     for index, cell in enumerate(notebook["cells"]):
-        for line in "".join(cell["source"]).splitlines():
-            marker = IGNORE_MARKER.search(line) if cell["cell_type"] == "code" else None
-            if marker and not REASON.match(marker.group("rest")):
-                bare.append(f"{name} cell {index}: {line.strip()!r} (write '# NBVAL_IGNORE_OUTPUT: <reason>')")
+        lines = "".join(cell["source"]).splitlines() if cell["cell_type"] == "code" else []
+        for number, line in enumerate(lines):
+            marker = IGNORE_MARKER.search(line)
+            if not marker:
+                continue
+            following = lines[number + 1] if number + 1 < len(lines) else ""
+            if marker.group("rest").strip():
+                bare.append(f"{name} cell {index}: {line.strip()!r} is no marker to nbval "
+                            "(write '# NBVAL_IGNORE_OUTPUT' alone, the reason on the next line)")
+            elif not REASON.match(following) or IGNORE_MARKER.search(following):
+                bare.append(f"{name} cell {index}: '# NBVAL_IGNORE_OUTPUT' without a reason on the next line")
     return bare
 
 
@@ -150,9 +163,11 @@ def test_the_scanner_flags_the_noise_of_its_fixture():
     assert str(rounding_noise(FIXTURE)[0]) == "tests/fixtures/noise.ipynb cell 1: '1.1e-16' in 'e centre: 1.1e-16 m'"
 
 
-def test_the_marker_check_flags_a_marker_without_reason():
+def test_the_marker_check_flags_a_marker_without_reason_and_one_nbval_would_not_see():
     assert markers_without_reason(FIXTURE) == [
-        "tests/fixtures/noise.ipynb cell 6: '# NBVAL_IGNORE_OUTPUT' (write '# NBVAL_IGNORE_OUTPUT: <reason>')"
+        "tests/fixtures/noise.ipynb cell 6: '# NBVAL_IGNORE_OUTPUT' without a reason on the next line",
+        "tests/fixtures/noise.ipynb cell 8: '# NBVAL_IGNORE_OUTPUT: a timing (nbval does not read this line as its "
+        "marker)' is no marker to nbval (write '# NBVAL_IGNORE_OUTPUT' alone, the reason on the next line)",
     ]
 
 
