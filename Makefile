@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install lab test bench app demo generate student clean
+.PHONY: install lab test test-numerics bench app demo generate student clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(v != "3.11" and \
@@ -23,6 +23,11 @@ lab: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
+
+# The notebooks again under nbval, on other numeric code paths (numpy without its AVX2/AVX-512 loops, a lower
+# OpenBLAS kernel; see conftest.py): a stored output that holds only on this CPU fails here, not on a student's.
+test-numerics: $(STAMP)
+	$(BIN)/python -m pytest notebooks --other-code-paths
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
