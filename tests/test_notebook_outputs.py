@@ -44,7 +44,7 @@ SANITIZE_FILE = ROOT / "notebooks" / "nbval_sanitize.cfg"
 
 ROUNDING_LEVEL = 1e-10
 FLOAT32_NOISE_LEVEL = 1e-6
-NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\w.])")
+NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\d.])")  # units may follow: 8e-8m
 BOUND_SIGN = re.compile(r"(?:<|>|<=|>=|≤|≥)\s*$")
 IGNORE_MARKER = re.compile(r"#\s*NBVAL_IGNORE_OUTPUT(?P<rest>.*)")
 REASON = re.compile(r"^\s*#\s*\S")
@@ -179,6 +179,11 @@ def test_the_marker_check_flags_a_marker_without_reason_and_one_nbval_would_not_
 )
 def test_rounding_level(number, noise):
     assert is_rounding_level(number) is noise
+
+
+def test_numbers_are_read_with_units_glued_on_but_not_out_of_names_or_versions():
+    text = "error 0.23um, 8.1e-08m, x86_64, pybullet 3.2.7, at 0xADDR"
+    assert [match.group() for match in NUMBER.finditer(text)] == ["0.23", "8.1e-08", "0"]
 
 
 def test_the_sanitize_file_has_no_numeric_rule():
