@@ -10,7 +10,8 @@ and not on a student's machine:
 - numpy without its AVX2/AVX-512 loops (``NPY_DISABLE_CPU_FEATURES=X86_V3``, when the CPU has
   them; numpy 2.x then falls back to its X86_V2 baseline loops for exp, log, tan, power, ...);
 - a lower OpenBLAS kernel, ``OPENBLAS_CORETYPE=Sandybridge`` where the detected one uses AVX2 or
-  AVX-512, else ``Prescott``; a value the machine set itself is kept.
+  AVX-512, else ``Prescott``; a value the machine set itself is kept (and then nothing is proved
+  about BLAS: the default run used it too).
 
 Every notebook's kernel (the one nbval runs the notebook in) is then asked what it uses; a
 notebook whose kernel still runs on the default paths fails, and the terminal summary logs
@@ -62,7 +63,7 @@ def openblas_architecture():
 
 def lower_openblas_kernel(default):
     """A kernel at or below ``default`` that is not ``default``, or ``None`` if there is none."""
-    if default is None or default.lower() == "prescott":
+    if default is None or default.lower() in ("prescott", "katmai"):  # OpenBLAS names its Prescott kernel Katmai
         return None
     return "Sandybridge" if default.lower() in AVX2_KERNELS else "Prescott"
 
@@ -109,8 +110,10 @@ class OtherCodePaths:
         problems = []
         if self.numpy_off and report["X86_V3"] is not False:
             problems.append(f"numpy still reports X86_V3 = {report['X86_V3']}")
-        if self.blas and [arch.lower() for arch in report["openblas"]] != [self.blas.lower()]:
-            problems.append(f"OpenBLAS kernel {report['openblas']}, not {self.blas}")
+        # Compared with the default, not with the name asked for: OpenBLAS 0.3.31 calls its Prescott kernel "Katmai".
+        if self.blas and report["openblas"] in ([], [self.default_blas]):
+            problems.append(f"OpenBLAS {report['openblas']} under OPENBLAS_CORETYPE={self.blas}, "
+                            f"the default being {self.default_blas}")
         if problems:
             pytest.fail(f"{notebook}: the kernel is not on the other code paths: " + "; ".join(problems))
 
