@@ -1,11 +1,15 @@
-# Two commands do all the set-up: `make lab` opens the course, `make test` passes every test.
-# Both create .venv (Python 3.11, for pybullet's wheel) and install the pinned stack if needed.
+# `make lab` opens the course, `make lab-student` your own copy of it, `make test` passes every everyday test.
+# Each creates .venv (Python 3.11, for pybullet's wheel) and installs the pinned stack if needed.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# JupyterLab's first port; it moves up when the port is taken and prints the URL it serves.
+PORT ?= 8888
+AS_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root)
+LAB := $(BIN)/jupyter lab --ip=127.0.0.1 --port=$(PORT) --ServerApp.root_dir=. $(AS_ROOT)
 
-.PHONY: install lab test bench app demo generate student clean
+.PHONY: install lab lab-student test test-slow bench app demo generate student clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(v != "3.11" and \
@@ -17,12 +21,22 @@ $(STAMP): pyproject.toml constraints.txt
 
 install: $(STAMP)
 
+# The browser opens where there is one; elsewhere copy the printed http://127.0.0.1:... URL into a browser.
 lab: $(STAMP)
-	$(BIN)/jupyter lab --no-browser --ip=127.0.0.1 --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
+	$(LAB) --LabApp.default_url=/lab/tree/notebooks
 
+# The student's own copy: student/ (answers removed) is written if missing, never overwritten.
+lab-student: student
+	$(LAB) --LabApp.default_url=/lab/tree/student
+
+# Everyday tests (under 5 minutes on 2 cores): lint, unit and property tests, doctests, nbval on every notebook.
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not slow"
+
+# What is slow: real browsers against JupyterLab and Voila, real servers probed over loopback.
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -m slow
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

@@ -18,6 +18,8 @@ from oracles import exact_points
 from rcm_edu import CameraSpec, RCMSim
 from rcm_edu.app import centre_pixel
 
+pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
+
 APP = Path(__file__).parent.parent / "apps" / "click_app.ipynb"
 SIZE = (640, 360)
 

@@ -21,6 +21,8 @@ NOTEBOOK = """\
 import rcm_edu
 from rcm_edu.params import CameraSpec
 
+pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
+
 sim = rcm_edu.RCMSim(camera=CameraSpec(160, 90))
 teleop = rcm_edu.Teleop(sim, preview=CameraSpec(160, 90))
 teleop.widget

@@ -12,6 +12,8 @@ import rcm_edu
 from rcm_edu import viz
 from rcm_edu.scene import TABLE_COLOUR, default_scene
 
+pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
+
 VIEWPORT = (800, 600)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import psutil
 import pytest
 import umsgpack
+from browser import free_port
 from processes import meshcat_servers
 
 import rcm_edu
@@ -225,7 +226,8 @@ def test_a_port_in_use_moves_the_server_up_and_says_so(caplog):
 
 @pytest.fixture
 def viewer():
-    with rcm_edu.Viewer() as v:
+    """A viewer on a port nothing else holds, so that its cell is the plain iframe (no moved-port note)."""
+    with rcm_edu.Viewer(port=free_port()) as v:
         yield v
 
 
