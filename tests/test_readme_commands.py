@@ -46,6 +46,9 @@ def readme_commands() -> set[str]:
 @pytest.fixture(scope="module")
 def checkout(tmp_path_factory) -> Path:
     """A copy of the tracked files with their mtimes, and this checkout's installed .venv linked in."""
+    stale = subprocess.run(["make", "-q", ".venv/.installed"], cwd=ROOT, capture_output=True).returncode
+    if stale:  # make in the copy would reinstall, and point this .venv's editable install at the copy
+        pytest.fail("pyproject.toml or constraints.txt is newer than .venv/.installed: run `make install` first")
     copy = tmp_path_factory.mktemp("clone")
     files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, check=True, capture_output=True).stdout
     for name in files.decode().split("\0"):
