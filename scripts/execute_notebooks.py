@@ -11,7 +11,8 @@ compares). Then what is volatile or machine-bound is removed before the notebook
 - the widget state in the notebook's metadata and the widget views in cell outputs: a
   committed notebook holds no widget state (a picture in the markdown above each live widget
   shows what the cell will display). A cell that displays a widget must carry
-  ``# NBVAL_IGNORE_OUTPUT`` with a reason, since its stored output is then empty.
+  ``# NBVAL_IGNORE_OUTPUT`` (alone on its line, as nbval reads it) and the reason on the next line,
+  since its stored output is then empty.
 
 Consecutive prints to one stream are merged into one output. Execution counts come out
 1, 2, 3, ... since every cell runs once, in order.
@@ -42,6 +43,12 @@ def shows_a_widget(output: dict) -> bool:
     return WIDGET_VIEW in output.get("data", {})
 
 
+def is_marked_ignore_output(source: str) -> bool:
+    """True if nbval ignores the cell's output: a comment line that is exactly the marker (nbval 0.11 reads
+    ``# NBVAL_IGNORE_OUTPUT: why`` as no marker)."""
+    return any(line.strip().lstrip("#").strip() == IGNORE_MARKER for line in source.splitlines())
+
+
 def coalesce_streams(outputs: list) -> list:
     """Merge consecutive stream outputs of the same name (the kernel may split one print in several)."""
     merged = []
@@ -68,8 +75,9 @@ def strip_volatile(notebook: nbformat.NotebookNode) -> list[str]:
         if cell.cell_type != "code":
             continue
         kept = [output for output in cell.outputs if not shows_a_widget(output)]
-        if len(kept) != len(cell.outputs) and IGNORE_MARKER not in cell.source:
-            problems.append(f"cell {index} displays a widget but has no '# {IGNORE_MARKER}: <reason>' line")
+        if len(kept) != len(cell.outputs) and not is_marked_ignore_output(cell.source):
+            problems.append(f"cell {index} displays a widget but has no '# {IGNORE_MARKER}' line (alone on its line, "
+                            "the reason on the next)")
         cell.outputs = coalesce_streams(kept)
     return problems
 
