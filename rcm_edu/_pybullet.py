@@ -4,6 +4,8 @@ pybullet 3.2.7 writes "pybullet build time: ..." from C straight to the process'
 descriptors. In a Jupyter kernel, text written to a descriptor (not through ``sys.stderr``)
 is forwarded by a background thread and lands in whichever cell runs when it arrives, so a
 notebook's stored outputs would change from run to run. rcm_edu imports pybullet from here.
+Only the first import prints, so code that uses pybullet itself imports it after rcm_edu has
+(``from rcm_edu import RCMSim`` first, as notebook 03 does); the other order shows the line.
 """
 
 import ctypes
