@@ -403,11 +403,14 @@ class RCMSim:
         :class:`~rcm_edu.control.BuiltinPosition` runs PyBullet's POSITION_CONTROL with those limits
         as its maximum forces. Afterwards the joints hold the final pose with POSITION_CONTROL.
 
+        Every command sent is stepped: the log's last state gets none (PyBullet would add a torque
+        sent after the last step to the next motion's first step), and its ``tau`` row repeats the
+        effort of the step that led to it.
+
         A generator, so that a caller (the click app) can render or serve events between chunks:
-        it yields the simulated time (s) every ``chunk`` physics steps, just after the step's
-        command has been sent, starting at t = 0 (the first command), and returns the
-        :class:`~rcm_edu.control.Response`. Closing it early stops the motion where it is
-        (the joints then hold that pose).
+        it yields the simulated time (s) every ``chunk`` physics steps, just before the step's
+        command is sent, starting at t = 0, and returns the :class:`~rcm_edu.control.Response`.
+        Closing it early stops the motion where it is (the joints then hold that pose).
         """
         if int(chunk) != chunk or chunk < 1:
             raise InputError(f"chunk must be an integer >= 1 physics steps, got {chunk!r}")
@@ -443,6 +446,11 @@ class RCMSim:
                 log["q"][k], log["qd"][k] = q, qd
                 log["tip"][k] = pybullet.getLinkState(body, self.tip_link, computeForwardKinematics=True,
                                                       physicsClientId=cid)[4]
+                if k % chunk == 0:  # before this step's command: closed here, the motion leaves none pending
+                    yield float(t[k])
+                if k == n:  # no step follows the last state, so no command: PyBullet would apply it later
+                    log["tau"][k] = log["tau"][k - 1] if k else 0.0
+                    break
                 if torque_mode:
                     wanted = controller.effort(q, qd, q_ref[k], qd_ref[k], qdd_ref[k], self.model, e_int)
                     tau = np.clip(wanted, -limits, limits)
@@ -457,10 +465,7 @@ class RCMSim:
                         physicsClientId=cid,
                     )
                     tau = None
-                if k % chunk == 0:
-                    yield float(t[k])
-                if k < n:
-                    pybullet.stepSimulation(physicsClientId=cid)
+                pybullet.stepSimulation(physicsClientId=cid)
                 if tau is None:  # the effort the position motors applied over that step
                     states = pybullet.getJointStates(body, joints, physicsClientId=cid)
                     tau = np.array([s[3] for s in states])

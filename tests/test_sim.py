@@ -15,6 +15,7 @@ from rcm_edu import (
     RCMParams,
     RCMSim,
     camera_pose,
+    control,
     fk,
 )
 from rcm_edu.errors import SimClosedError
@@ -315,3 +316,50 @@ def test_close_also_disconnects_the_controllers_model_and_acceleration_limits_fo
     assert pybullet.isConnected(physicsClientId=model_client)
     sim.close()
     assert not pybullet.isConnected(physicsClientId=model_client)
+
+
+def sim_run_to_end(steps):
+    """Run a generator of ``move_tip_steps`` to its end."""
+    for _ in steps:
+        pass
+
+
+@pytest.mark.parametrize("controller", ["computed torque", "PD + gravity", "PyBullet position"])
+def test_two_identical_moves_from_the_same_state_log_the_same_motion(controller):
+    """No command outlives its motion: PyBullet would add a torque sent after the last step to the next
+    motion's first step, so a move would depend on the one before it (how it ended, too)."""
+    with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90))) as sim:
+        gains = control.spec_gains(control.SPEC, sim.model.mass_matrix(sim.params.home).diagonal(),
+                                   control.MOVE_TIME_BUDGET)
+        ctl = {"computed torque": sim.default_controller(), "PD + gravity": control.PDGravity(*gains),
+               "PyBullet position": control.BuiltinPosition()}[controller]
+        start, target = np.array([0.3, -0.9, 0.25]), np.array([-0.05, 0.06, 0.08])
+        responses = []
+        for away, chunks in (([-0.1, 0.12, 0.05], None), ([0.1, -0.08, 0.12], 3)):  # different motions before
+            steps = sim.move_tip_steps(away, controller=ctl, chunk=50)
+            if chunks is None:
+                sim_run_to_end(steps)
+            else:  # stopped mid-way, as a closed app does: the step in progress leaves nothing behind either
+                for _ in range(chunks):
+                    next(steps)
+                steps.close()
+            sim.reset(start)
+            responses.append(sim.move_tip_to(target, controller=ctl).response)
+        first, second = responses
+        assert first.t.size > 100
+        for name in ("q", "qd", "tau", "tip"):
+            np.testing.assert_array_equal(getattr(second, name), getattr(first, name), err_msg=name)
+
+
+def test_the_effort_logged_for_a_motions_first_step_is_the_effort_that_moved_the_robot():
+    """The oracle is PyBullet's inverse dynamics on the model: from rest, ``ID(q, 0, qdd)`` over the first step
+    is the joint effort that acted then; a torque left pending by the motion before would add to it."""
+    with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90))) as sim:
+        sim.move_tip_to([-0.1, 0.12, 0.05])  # a torque-controlled motion ends just before this one starts
+        sim.reset([0.3, -0.9, 0.25])  # at rest
+        r = sim.move_tip_to([-0.05, 0.06, 0.08]).response
+        np.testing.assert_array_equal(r.qd[0], 0.0)  # at rest: no Coriolis term in the oracle
+        qdd = (r.qd[1] - r.qd[0]) / (r.t[1] - r.t[0])
+        applied = sim.model.inverse_dynamics(r.q[0], r.qd[0], qdd)
+        assert (np.abs(applied - r.tau[0]) <= 1e-5 * control.effort_limits()).all(), (applied, r.tau[0])
+        assert np.abs(r.tau[0][1:]).min() > 0.01  # theta2 and d hold against gravity: a real effort to compare
