@@ -835,7 +835,8 @@ class Response:
     q_ref : ndarray (n, 3)
         The trajectory's reference at those times.
     tau : ndarray (n, 3)
-        Efforts applied over the step that follows (N m, N m, N), after saturation.
+        Efforts applied over the step that follows (N m, N m, N), after saturation; the last row,
+        which no step follows, repeats the row before.
     tip : ndarray (n, 3)
         The tip in the world, m, from the simulator's tip link.
     controller : str
