@@ -105,7 +105,11 @@ class RCMParams:
         >>> RCMParams().check_q([0.0, -0.5, 0.6])
         Traceback (most recent call last):
         ...
-        rcm_edu.errors.JointLimitError: d = 0.6000 m is outside [0.0500, 0.4500] m by 0.1500 m
+        rcm_edu.errors.JointLimitError: d = 0.6000 m is outside [0.0500, 0.4500] m by 0.15 m
+        >>> RCMParams().check_q([0.0, -math.pi / 2 - 1.2e-6, 0.2])
+        Traceback (most recent call last):
+        ...
+        rcm_edu.errors.JointLimitError: theta2 = -1.5708 rad is outside [-1.5708, -0.1745] rad by 1.2e-06 rad
         """
         q = as_vectors(q, name)
         limits = self.limits
@@ -121,9 +125,9 @@ class RCMParams:
             more = "" if count == 1 else f" ({count} poses are outside the limits)"
             low, high = limits[joint]
             unit = JOINT_UNITS[joint]
-            raise JointLimitError(
+            raise JointLimitError(  # the excess with significant digits: a micro-radian is not "0.0000"
                 f"{JOINT_NAMES[joint]} = {q[tuple(index)]:.4f} {unit}{where} is outside "
-                f"[{low:.4f}, {high:.4f}] {unit} by {excess[tuple(index)]:.4f} {unit}{more}"
+                f"[{low:.4f}, {high:.4f}] {unit} by {excess[tuple(index)]:.4g} {unit}{more}"
             )
         return q
 

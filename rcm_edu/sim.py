@@ -31,6 +31,12 @@ GRAVITY = (0.0, 0.0, -9.81)
 CONTROL_TIME_STEP = 1e-3
 #: Collision filter groups (bits): the table and targets, and the robot's links.
 SCENE_GROUP, ROBOT_GROUP = 1, 2
+#: How far past a joint limit (rad or m) PyBullet may leave a joint that still counts as at the limit
+#: (:attr:`RCMSim.q`). Its limit constraint and servos are that soft: measured, up to 2.5e-6 rad past
+#: during a jog into a limit under the position servo and 7.6e-6 after a computed-torque move ended at
+#: one. A tenth of a milliradian moves the tip at most 45 micrometres (d <= 0.45 m), within
+#: ``control.SPEC.tolerance``; beyond it a joint really is outside its limits.
+LIMIT_TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,9 +283,17 @@ class RCMSim:
 
     @property
     def q(self) -> np.ndarray:
-        """The joint values ``(theta1, theta2, d)`` read from PyBullet (rad, rad, m)."""
+        """The joint values ``(theta1, theta2, d)`` read from PyBullet (rad, rad, m), where motions start.
+
+        A joint at most :data:`LIMIT_TOLERANCE` past a limit reads as at the limit: PyBullet's servos
+        leave a joint stopped at a limit microradians past it, a pose nothing may be asked to start
+        from (every plan and view checks its poses against the limits). The logs of :meth:`run` keep
+        PyBullet's own values.
+        """
         states = pybullet.getJointStates(self.robot_id, self.joint_indices, physicsClientId=self.client)
-        return np.array([s[0] for s in states])
+        q = np.array([s[0] for s in states])
+        inside = np.clip(q, self.params.limits[:, 0], self.params.limits[:, 1])
+        return np.where(np.abs(q - inside) <= LIMIT_TOLERANCE, inside, q)
 
     @property
     def qd(self) -> np.ndarray:

@@ -79,3 +79,12 @@ def test_importing_rcm_edu_loads_no_heavy_dependency():
     code = f"import sys, rcm_edu; print([m for m in {heavy!r} if m in sys.modules])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=60)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_a_limit_overshoot_is_printed_with_significant_digits_never_as_zero():
+    micro = r"^theta2 = -1\.5708 rad is outside \[-1\.5708, -0\.1745\] rad by 1\.2e-06 rad$"
+    with pytest.raises(JointLimitError, match=micro):
+        RCMParams().check_q([0.0, -math.pi / 2 - 1.2e-6, 0.2])
+    nano = r"^d = 0\.4500 m at index \(1,\) is outside \[0\.0500, 0\.4500\] m by 3e-08 m$"
+    with pytest.raises(JointLimitError, match=nano):
+        RCMParams().check_q([[0.0, -1.0, 0.2], [0.0, -1.0, 0.45 + 3e-8]])

@@ -1,6 +1,8 @@
 """The PyBullet world against independent oracles: the chain composed by hand, the exact
 ray-box intersection with the scene's geometry (slab method), and isolation between clients."""
 
+import re
+
 import numpy as np
 import pybullet
 import pytest
@@ -363,3 +365,19 @@ def test_the_effort_logged_for_a_motions_first_step_is_the_effort_that_moved_the
         applied = sim.model.inverse_dynamics(r.q[0], r.qd[0], qdd)
         assert (np.abs(applied - r.tau[0]) <= 1e-5 * control.effort_limits()).all(), (applied, r.tau[0])
         assert np.abs(r.tau[0][1:]).min() > 0.01  # theta2 and d hold against gravity: a real effort to compare
+
+
+def test_a_joint_just_past_its_limit_reads_as_at_it_and_one_further_past_is_refused_with_its_excess():
+    """Within ``LIMIT_TOLERANCE`` (what PyBullet's servos leave) ``q`` is clamped; beyond it the pose is reported."""
+    from rcm_edu.sim import LIMIT_TOLERANCE
+
+    with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90))) as sim:
+        low = P.theta2_limits[0]
+        for past, reads in ((0.5 * LIMIT_TOLERANCE, low), (2 * LIMIT_TOLERANCE, low - 2 * LIMIT_TOLERANCE)):
+            sim.reset([0.3, -1.2, 0.2])
+            pybullet.resetJointState(sim.robot_id, sim.joint_indices[1], low - past, physicsClientId=sim.client)
+            assert sim.q[1] == reads
+            np.testing.assert_array_equal(sim.q[[0, 2]], [0.3, 0.2])
+        result = sim.move_tip_to([-0.1, 0.0, 0.1])  # refused, saying by how much
+        assert not result.ok and result.response is None
+        assert re.fullmatch(r"theta2 = -1\.5710 rad is outside .* by 0\.0002 rad", result.message), result.message

@@ -11,6 +11,7 @@ import math
 import time
 
 import numpy as np
+import pybullet
 import pytest
 from ipywidgets.widgets.widget_controller import Axis, Button
 
@@ -532,3 +533,58 @@ def test_attached_to_an_app_every_entry_point_drives_the_apps_current_sim():
         app.new_targets()
         teleop.plan_home()  # plan_home from the current world, not the closed one
         assert teleop.sim is app.sim
+
+
+def pybullet_q(sim):
+    """The joint values exactly as PyBullet reports them (``sim.q`` reads a joint just past a limit as at it)."""
+    states = pybullet.getJointStates(sim.robot_id, sim.joint_indices, physicsClientId=sim.client)
+    return np.array([s[0] for s in states])
+
+
+def jog_into_the_vertical_needle(teleop):
+    """Yaw while tilting down until the position servo leaves theta2 past its lower limit; by how much (rad)."""
+    sim = teleop.sim
+    sim.reset([-2.4, -1.4, 0.1348])
+    lowest = sim.params.theta2_limits[0]
+    for _ in range(40):
+        teleop.command_joints([0.2, -0.25, 0.0], 0.05)
+        past = lowest - pybullet_q(sim)[1]
+        if past > 1e-7:
+            return past
+    pytest.fail("the jog never took theta2 past its limit: nothing to test")
+
+
+def click_the_table(app):
+    """Click the table pixel nearest the image centre."""
+    frame = app.frame
+    rows, cols = np.nonzero(frame.seg == app.sim.table_id)
+    nearest = np.argmin(np.hypot(cols - frame.camera.width / 2, rows - frame.camera.height / 2))
+    return app.click(cols[nearest], rows[nearest])
+
+
+ACTIONS_AFTER_THE_JOG = {
+    "click the table": lambda app, teleop: click_the_table(app),
+    "app home": lambda app, teleop: app.home(),
+    "new targets, then home": lambda app, teleop: (app.new_targets(), app.home())[1],
+    "teleop home": lambda app, teleop: teleop.home(),
+    "view and move_tip_to": lambda app, teleop: (app.refresh(), app.sim.move_tip_to([-0.1, 0.0, 0.1]))[1],
+}
+
+
+@pytest.mark.parametrize("action", ACTIONS_AFTER_THE_JOG)
+def test_a_jog_that_stops_theta2_just_past_its_limit_leaves_every_motion_available(action):
+    """Issue 13: PyBullet's servo left theta2 1.16 microradians past -90 deg, and every later click and home was
+    refused; motions start from the measured pose clamped into the limits (within ``sim.LIMIT_TOLERANCE``)."""
+    from rcm_edu.app import ClickApp
+    from rcm_edu.sim import LIMIT_TOLERANCE
+
+    with ClickApp(viewer=False, camera=CameraSpec(320, 180), speed=math.inf, live=False) as app:
+        teleop = tp.attach(app)
+        past = jog_into_the_vertical_needle(teleop)
+        assert past <= LIMIT_TOLERANCE / 10  # what the servo leaves: microradians
+        assert app.sim.q[1] == app.sim.params.theta2_limits[0]  # read as at the limit, not past it
+        result = ACTIONS_AFTER_THE_JOG[action](app, teleop)
+        if hasattr(result, "ok"):
+            assert result.ok, result.message
+        assert np.linalg.norm(app.sim.q - [-2.4, -np.pi / 2, 0.1348]) > 0.01  # it moved away
+        teleop.close()
