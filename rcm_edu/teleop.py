@@ -36,7 +36,8 @@ at the home pose (image right is -theta1, image up is +theta2).
 
 Keyboard fallback (:class:`Teleop`'s key pad, via ipyevents; hover it): arrow keys = left stick,
 W / S (or PageUp / PageDown) = insert / retract, H = home, M = mode. The on-screen buttons jog
-for :data:`NUDGE_TIME` each click. All three go through the same velocity command.
+for :data:`NUDGE_TIME` of simulated time each click, and clicks add up. All three go through the
+same velocity command.
 
 The loop
 --------
@@ -53,6 +54,7 @@ import asyncio
 import io
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -92,6 +94,8 @@ MAX_DAMPING = 0.02
 TICK = 0.05
 #: How long one click of an on-screen button jogs, s of simulated time.
 NUDGE_TIME = 0.25
+#: At most this much button jogging waits its turn, s of simulated time (8 clicks); a click beyond it is ignored.
+NUDGE_QUEUE_LIMIT = 2.0
 #: A key with no keydown (auto-repeat) for this long (s, wall clock) counts as released.
 KEY_TIMEOUT = 1.0
 #: The tip is kept this high above the table top (z = 0), m.
@@ -372,7 +376,7 @@ class Teleop:
         self._q_ref = sim.q
         self._moving = False
         self._plan: tuple[control.Trajectory, float] | None = None
-        self._nudge: tuple[np.ndarray, float] | None = None
+        self._nudges: deque[tuple[np.ndarray, float]] = deque()  # button clicks: (u, simulated time left)
         self._keys: dict[str, float] = {}
         self._await_release = False  # set by a pause (blocked): input is ignored until it has read zero
         self._task: asyncio.Task | None = None
@@ -580,8 +584,8 @@ class Teleop:
                 del self._keys[key]
             else:
                 u += KEYMAP[key]
-        if self._nudge is not None:
-            u += self._nudge[0]
+        if self._nudges:
+            u += self._nudges[0][0]
         return limit_norm(np.clip(u, -1.0, 1.0))
 
     def joint_rates(self, u) -> np.ndarray:
@@ -598,10 +602,11 @@ class Teleop:
         moves nothing and forgets the held keys; afterwards input is ignored until it has read
         zero once (a stick held through the pause must be released and pushed again).
         """
-        dt = self.tick if dt is None else dt
+        dt = self._check_dt(self.tick if dt is None else dt)
         reason = self.blocked() if self.blocked is not None else None
         if reason:  # another motion owns the robot: no physics here, nothing to resume
-            self._moving, self._plan, self._nudge = False, None, None
+            self._moving, self._plan = False, None
+            self._nudges.clear()
             self._keys.clear()
             self._await_release = True
             self.note = f"jogging paused: {reason}"
@@ -613,9 +618,11 @@ class Teleop:
             if active:
                 return False
             self._await_release = False
-        if self._nudge is not None:
-            remaining = self._nudge[1] - dt
-            self._nudge = (self._nudge[0], remaining) if remaining > 1e-9 else None
+        if self._nudges:  # a click jogs for exactly its time, in simulated time: the step ends with it
+            u_click, left = self._nudges.popleft()
+            dt = max(min(dt, left), CONTROL_TIME_STEP)
+            if left - dt > 1e-9:
+                self._nudges.appendleft((u_click, left - dt))
         if self._plan is not None:
             if not active:
                 self._play_plan(dt)
@@ -644,7 +651,7 @@ class Teleop:
     def stop(self) -> None:
         """Forget every input (keys, nudge, a planned home motion); the loop stops the robot and ends."""
         self._keys.clear()
-        self._nudge = None
+        self._nudges.clear()
         self._plan = None
 
     def wake(self) -> None:
@@ -779,8 +786,19 @@ class Teleop:
         self.status.value = self._status_html(self._shown_q())
 
     def nudge(self, u) -> None:
-        """Jog with the command ``u = (right, down, in)`` for :data:`NUDGE_TIME` s (an on-screen button)."""
-        self._nudge = (limit_norm(np.clip(as_vectors(u, "u"), -1, 1)), NUDGE_TIME)
+        """Jog with the command ``u = (right, down, in)`` for :data:`NUDGE_TIME` s of simulated time (a button).
+
+        Clicks add up, in order: each waits for the ones before it, so n clicks of one button jog
+        ``n * NUDGE_TIME * speed`` however long the loop's steps take in wall time. At most
+        :data:`NUDGE_QUEUE_LIMIT` s wait; a click beyond that is ignored and :attr:`note` says so.
+        """
+        u = limit_norm(np.clip(as_vectors(u, "u"), -1, 1))
+        waiting = sum(left for _, left in self._nudges)
+        if waiting + NUDGE_TIME > NUDGE_QUEUE_LIMIT + 1e-9:
+            self.note = f"click ignored: {waiting:.2f} s of button jogging still to go"
+            self.status.value = self._status_html(self._shown_q())
+            return
+        self._nudges.append((u, NUDGE_TIME))
         self.wake()
 
     def _start_home(self) -> None:

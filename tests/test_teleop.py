@@ -8,6 +8,7 @@ and camera link frames (the URDF, not the Jacobian), the pinhole projection of
 
 import asyncio
 import math
+import selectors
 import time
 
 import numpy as np
@@ -588,3 +589,81 @@ def test_a_jog_that_stops_theta2_just_past_its_limit_leaves_every_motion_availab
             assert result.ok, result.message
         assert np.linalg.norm(app.sim.q - [-2.4, -np.pi / 2, 0.1348]) > 0.01  # it moved away
         teleop.close()
+
+
+class VirtualClockLoop(asyncio.SelectorEventLoop):
+    """An asyncio loop on a virtual wall clock (:attr:`now`, s): waiting for a timer takes no real time, and
+    code that should take wall time (a slow render) advances :attr:`now` itself."""
+
+    def __init__(self):
+        self.now = 0.0
+        loop = self
+
+        class Selector(selectors.DefaultSelector):
+            def select(self, timeout=None):
+                if timeout is None:
+                    raise RuntimeError("the scenario waits for nothing scheduled: it would never end")
+                loop.now += max(timeout, 0.0)  # idle until the next timer: jump to it
+                return super().select(0)
+
+        super().__init__(Selector())
+
+    def time(self) -> float:
+        return self.now
+
+
+def button(teleop, label):
+    return next(b for b in teleop.buttons.children if b.description == label)
+
+
+@pytest.mark.parametrize("step_wall_time", [0.0, 0.5])
+def test_clicks_on_a_button_add_up_to_their_documented_distance_however_long_a_step_takes(sim, step_wall_time):
+    """Four clicks on "→", 0.2 s apart, each while the one before still jogs: 4 x NUDGE_TIME at 20 mm/s = 20 mm
+    of tip path (PyBullet's tip link), whether a step takes no wall time or 0.5 s (a render on a busy machine)."""
+    teleop = rcm_edu.Teleop(sim, preview=None)
+    loop = VirtualClockLoop()
+    tips = [sim.tip_position()]
+
+    def slow_views(t):  # a listener that takes wall time, as the app's render does
+        loop.now += step_wall_time
+        tips.append(sim.tip_position())
+
+    teleop.on_motion(slow_views)
+
+    async def scenario():
+        for _ in range(4):
+            button(teleop, "\u2192").click()
+            await asyncio.sleep(0.2)
+        while teleop.moving:
+            await asyncio.sleep(0.05)
+
+    try:
+        loop.run_until_complete(asyncio.wait_for(scenario(), timeout=60.0))  # virtual seconds
+    finally:
+        loop.close()
+        teleop.close()
+    tol = rcm_edu.control.SPEC.tolerance
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(4 * tp.NUDGE_TIME * teleop.speed, abs=tol)
+    # Image right at home is -theta1: the tip ran along the horizontal circle about the z axis, that far.
+    assert arc_about_the_z_axis(tips[0], tips[-1]) == pytest.approx(path, abs=tol) and tips[-1][1] > tips[0][1]
+
+
+def arc_about_the_z_axis(a, b, tol=rcm_edu.control.SPEC.tolerance):
+    """The length of the horizontal circular arc about the world z axis from tip ``a`` to tip ``b`` (m)."""
+    radius = math.hypot(a[0], a[1])
+    assert abs(math.hypot(b[0], b[1]) - radius) < tol and abs(b[2] - a[2]) < tol  # on that circle
+    return radius * abs(math.remainder(math.atan2(b[1], b[0]) - math.atan2(a[1], a[0]), math.tau))
+
+
+def test_button_jogging_waits_at_most_its_queue_limit_and_says_when_a_click_is_ignored(sim, teleop):
+    clicks = int(round(tp.NUDGE_QUEUE_LIMIT / tp.NUDGE_TIME))
+    for _ in range(clicks + 2):  # no event loop runs here: the clicks wait for step()
+        button(teleop, "\u2192").click()
+    assert teleop.note.startswith(f"click ignored: {tp.NUDGE_QUEUE_LIMIT:.2f} s of button jogging still to go")
+    tips = [sim.tip_position()]
+    while teleop.step():
+        tips.append(sim.tip_position())
+    tips.append(sim.tip_position())
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(tp.NUDGE_QUEUE_LIMIT * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
