@@ -61,3 +61,17 @@ def well_conditioned(frame, ids):
     good = same & ((hi - lo) < 0.01 * z)
     v, u = np.nonzero(good)
     return v + 1, u + 1
+
+
+def arc_about_the_z_axis(a, b) -> tuple[float, float, float]:
+    """From point ``a`` to point ``b`` (world, m): the horizontal circular arc about the world z axis.
+
+    Returns the arc's length at ``a``'s radius between the two azimuths, and how far ``b`` lies off
+    that circle, radially and vertically (m). A pure yaw (theta1) moves the tip along such an arc.
+
+    >>> [round(x, 6) for x in arc_about_the_z_axis([1.0, 0.0, 0.5], [0.0, 1.0, 0.5])]
+    [1.570796, 0.0, 0.0]
+    """
+    radius = float(np.hypot(a[0], a[1]))
+    turn = float(np.angle(complex(b[0], b[1]) / complex(a[0], a[1])))
+    return radius * abs(turn), float(np.hypot(b[0], b[1])) - radius, float(b[2] - a[2])

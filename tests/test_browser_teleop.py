@@ -1,10 +1,10 @@
-"""A fake gamepad and the arrow keys in a real page (Voilà, headless Debian Chromium) move the simulated tip.
+"""A fake gamepad, the arrow keys and the buttons in a real page (Voilà, headless Debian Chromium) move the tip.
 
 The page runs a small notebook with a :class:`rcm_edu.Teleop`; an init script replaces
 ``navigator.getGamepads`` with a pad whose values the test sets (its ``timestamp`` changes only
 when a value does, as a real pad's). The state the page shows (``data-state``: q and the tip,
 from PyBullet) is read from the DOM; the expected direction comes from ``rcm_edu.camera_pose``
-in this process. Under CI (CI=true) this test must run: a missing Chromium fails it.
+in this process. Under CI (CI=true) these tests must run: a missing Chromium fails them.
 """
 
 import math
@@ -14,11 +14,16 @@ import nbformat
 import numpy as np
 import pytest
 from browser import browser_page, require_chromium, voila_server, wait_for
+from oracles import arc_about_the_z_axis
 
 import rcm_edu
+from rcm_edu import control
+from rcm_edu import teleop as tp
 
 NOTEBOOK = """\
 import rcm_edu
+from rcm_edu import control
+from rcm_edu import teleop as tp
 from rcm_edu.params import CameraSpec
 
 sim = rcm_edu.RCMSim(camera=CameraSpec(160, 90))
@@ -39,14 +44,38 @@ FAKE_PAD = """
 """
 
 
-@pytest.fixture
-def voila_url(tmp_path):
+#: The teleop panel inside the click app, as notebook 04b shows it: a 1280x720 camera, the 3-D view.
+IN_THE_APP = """\
+import rcm_edu
+from rcm_edu import control
+from rcm_edu import teleop as tp
+from rcm_edu import teleop as tp
+
+app = rcm_edu.ClickApp()
+app_teleop = tp.attach(app)
+app.widget
+"""
+
+
+def served(source, tmp_path):
+    """Voilà serving a one-cell notebook of ``source``: its URL."""
     require_chromium()
-    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(NOTEBOOK)])
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(source)])
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     path = tmp_path / "teleop_page.ipynb"
     nbformat.write(nb, path)
-    with voila_server(path, tmp_path, cwd=tmp_path) as url:
+    return voila_server(path, tmp_path, cwd=tmp_path)
+
+
+@pytest.fixture
+def voila_url(tmp_path):
+    with served(NOTEBOOK, tmp_path) as url:
+        yield url
+
+
+@pytest.fixture
+def app_url(tmp_path):
+    with served(IN_THE_APP, tmp_path) as url:
         yield url
 
 
@@ -114,3 +143,24 @@ def test_a_fake_gamepad_moves_the_tip_in_the_page_unplugging_stops_it_and_the_ar
         _, tip3 = settled(page)
         moved = tip3 - tip2
         assert math.degrees(math.acos(np.dot(moved, rcm_edu.camera_pose(q2)[:3, 0]) / np.linalg.norm(moved))) < 5.0
+
+
+def test_four_clicks_on_the_right_button_inside_the_app_jog_the_tip_20_mm(app_url):
+    """Notebook 04b: each click jogs NUDGE_TIME = 0.25 s of simulated time at 20 mm/s, so four quick clicks move
+    the tip 20 mm, however slowly the kernel (rendering the app's 1280x720 camera on 2 cores) runs the loop.
+    At home image right is -theta1, so the tip runs along a horizontal circle about the z axis."""
+    tol = control.SPEC.tolerance
+    expected = 4 * tp.NUDGE_TIME * tp.DEFAULT_SPEED
+    with browser_page(viewport=(1400, 1400)) as page:
+        page.goto(app_url, timeout=90_000)
+        page.locator(".rcm-teleop-state").first.wait_for(timeout=90_000)
+        _, tip0 = read_state(page)
+        right = page.get_by_role("button", name="\u2192", exact=True)
+        for _ in range(4):
+            right.click()
+        wait_for(lambda: arc_about_the_z_axis(tip0, read_state(page)[1])[0] > expected - tol, timeout=60,
+                 message="the tip to jog four clicks' worth")
+        _, tip = settled(page)
+    arc, off_radius, off_height = arc_about_the_z_axis(tip0, tip)
+    assert arc == pytest.approx(expected, abs=tol)
+    assert max(abs(off_radius), abs(off_height)) < tol and tip[1] > tip0[1]  # right: toward +y at home

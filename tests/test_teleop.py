@@ -15,6 +15,7 @@ import numpy as np
 import pybullet
 import pytest
 from ipywidgets.widgets.widget_controller import Axis, Button
+from oracles import arc_about_the_z_axis
 
 import rcm_edu
 from rcm_edu import teleop as tp
@@ -646,14 +647,9 @@ def test_clicks_on_a_button_add_up_to_their_documented_distance_however_long_a_s
     path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
     assert path == pytest.approx(4 * tp.NUDGE_TIME * teleop.speed, abs=tol)
     # Image right at home is -theta1: the tip ran along the horizontal circle about the z axis, that far.
-    assert arc_about_the_z_axis(tips[0], tips[-1]) == pytest.approx(path, abs=tol) and tips[-1][1] > tips[0][1]
-
-
-def arc_about_the_z_axis(a, b, tol=rcm_edu.control.SPEC.tolerance):
-    """The length of the horizontal circular arc about the world z axis from tip ``a`` to tip ``b`` (m)."""
-    radius = math.hypot(a[0], a[1])
-    assert abs(math.hypot(b[0], b[1]) - radius) < tol and abs(b[2] - a[2]) < tol  # on that circle
-    return radius * abs(math.remainder(math.atan2(b[1], b[0]) - math.atan2(a[1], a[0]), math.tau))
+    arc, off_radius, off_height = arc_about_the_z_axis(tips[0], tips[-1])
+    assert arc == pytest.approx(path, abs=tol) and max(abs(off_radius), abs(off_height)) < tol
+    assert tips[-1][1] > tips[0][1]
 
 
 def test_button_jogging_waits_at_most_its_queue_limit_and_says_when_a_click_is_ignored(sim, teleop):
