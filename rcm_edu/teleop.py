@@ -45,7 +45,10 @@ A held stick sends no new widget messages, so a task on the kernel's asyncio eve
 thread racing PyBullet) advances the motion every :data:`TICK` s while any input is deflected,
 one :meth:`Teleop.step` of ``TICK`` s of simulated time each; when everything is released or
 the gamepad disconnects it runs one last segment at zero velocity (the robot stops where the
-reference is, no jump) and ends.
+reference is, no jump) and ends. A step that took longer (a render) is followed by steps back to
+back until the simulated time has caught up with the wall clock (:data:`CATCH_UP_LIMIT`), so a held
+input moves the tip about as far as its hold time says; a button click jogs its
+:data:`NUDGE_TIME` of simulated time whatever the wall time.
 """
 
 from __future__ import annotations
@@ -98,6 +101,10 @@ NUDGE_TIME = 0.25
 NUDGE_QUEUE_LIMIT = 2.0
 #: A key with no keydown (auto-repeat) for this long (s, wall clock) counts as released.
 KEY_TIMEOUT = 1.0
+#: When a step took long (a render on a busy machine), the live loop runs its next steps back to back until
+#: the simulated time has caught up with the wall clock; it stays at most this far behind (s): a longer
+#: stall of the kernel is not made up for.
+CATCH_UP_LIMIT = 0.5
 #: The tip is kept this high above the table top (z = 0), m.
 TABLE_CLEARANCE = 0.005
 #: The tip stops this far before a target's surface (the scene's boxes and spheres), m: rayTest is
@@ -578,7 +585,7 @@ class Teleop:
             bad = [i for i, x in enumerate(axes) if not (isinstance(x, (int, float)) and -1 <= x <= 1)]
             self.input_note = f"gamepad axis {bad[0]} sent {axes[bad[0]]!r}: cleaned" if bad else ""
             u += gamepad_input(axes, buttons)
-        now = time.monotonic()
+        now = _wall_clock()
         for key, pressed_at in list(self._keys.items()):
             if now - pressed_at > KEY_TIMEOUT:
                 del self._keys[key]
@@ -678,7 +685,7 @@ class Teleop:
                 return
             if not moving:
                 return
-            next_time += self.tick
+            next_time = max(next_time + self.tick, loop.time() - CATCH_UP_LIMIT)
             await asyncio.sleep(max(0.0, next_time - loop.time()))
 
     # -- views and listeners -----------------------------------------------------------------
@@ -810,7 +817,7 @@ class Teleop:
         if kind == "mouseleave":
             self._keys.clear()
         elif kind == "keydown" and key in KEYMAP:
-            self._keys[key] = time.monotonic()
+            self._keys[key] = _wall_clock()
             self.wake()
         elif kind == "keyup":
             self._keys.pop(key, None)
@@ -862,9 +869,17 @@ class Teleop:
             widget.close()
 
 
-#: While jogging inside an app, its camera image is re-rendered at most this often, s of wall time
-#: (a full-size TinyRenderer frame takes about 0.4 s); always once the robot has stopped.
+#: While jogging inside an app, its camera image is re-rendered once this much wall time (s) has passed since
+#: the last render ended (a full-size TinyRenderer frame takes 0.2 to 0.5 s); always once the robot has stopped.
 FOLLOW_PERIOD = 0.3
+
+
+def _wall_clock() -> float:
+    """Wall time, s: the running event loop's clock (the kernel's), else ``time.monotonic()``."""
+    try:
+        return asyncio.get_running_loop().time()
+    except RuntimeError:
+        return time.monotonic()
 
 
 def attach(app, **kwargs) -> Teleop:
@@ -887,10 +902,10 @@ def attach(app, **kwargs) -> Teleop:
         return "the needle is moving to a click" if app.busy else None
 
     def follow(t: Teleop) -> None:
-        now = time.perf_counter()
-        if not t.moving or now - rendered[0] >= FOLLOW_PERIOD:
+        if not t.moving or _wall_clock() - rendered[0] >= FOLLOW_PERIOD:
             app.refresh()
-            rendered[0] = now
+            rendered[0] = _wall_clock()  # from the render's end: one that takes longer than the period leaves
+            # time for the steps after it to catch up with the wall clock
 
     teleop = Teleop(app.sim, app.viewer, preview=None, blocked=blocked, **kwargs)
     teleop._follow = lambda: app.sim  # every entry point (command, home, the buttons) drives app.sim

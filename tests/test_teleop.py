@@ -10,7 +10,9 @@ import asyncio
 import math
 import selectors
 import time
+import types
 
+import ipywidgets
 import numpy as np
 import pybullet
 import pytest
@@ -663,3 +665,49 @@ def test_button_jogging_waits_at_most_its_queue_limit_and_says_when_a_click_is_i
     tips.append(sim.tip_position())
     path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
     assert path == pytest.approx(tp.NUDGE_QUEUE_LIMIT * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
+
+
+class SlowApp:
+    """What :func:`rcm_edu.teleop.attach` needs of a click app, with a camera render that takes ``render_time``
+    s of the virtual wall clock of ``loop``, as a 1280x720 frame does on a busy 2-core machine."""
+
+    def __init__(self, sim, loop, render_time):
+        self.sim, self.viewer, self.busy = sim, None, False
+        self.widget = ipywidgets.VBox()
+        self.loop, self.render_time, self.renders = loop, render_time, 0
+
+    def refresh(self):
+        self.loop.now += self.render_time
+        self.renders += 1
+
+
+def test_a_key_held_inside_a_slow_app_jogs_about_as_long_as_it_is_held(sim, monkeypatch):
+    """Holding "→" for 1.5 s moved the tip 3 mm in the app (every step re-rendered its camera); the renders now
+    leave time for the loop to catch up, so the tip moves ``speed x 1.5 s`` less at most one render's time.
+    Every clock the teleop reads is the virtual one."""
+    loop = VirtualClockLoop()
+    monkeypatch.setattr(tp, "time", types.SimpleNamespace(monotonic=loop.time, perf_counter=loop.time))
+    app = SlowApp(sim, loop, render_time=0.5)
+    teleop = tp.attach(app)
+    hold, repeat = 1.5, 0.03  # the browser's auto-repeat sends a keydown every 30 ms
+    start = sim.tip_position()
+
+    async def scenario():
+        for k in range(int(hold / repeat)):
+            loop.call_at(k * repeat, teleop._on_key, {"type": "keydown", "key": "ArrowRight"})
+        loop.call_at(hold, teleop._on_key, {"type": "keyup", "key": "ArrowRight"})
+        await asyncio.sleep(hold + 0.1)
+        while teleop.moving:
+            await asyncio.sleep(0.05)
+
+    try:
+        loop.run_until_complete(asyncio.wait_for(scenario(), timeout=60.0))  # virtual seconds
+    finally:
+        loop.close()
+        teleop.close()
+    tol = rcm_edu.control.SPEC.tolerance
+    arc, off_radius, off_height = arc_about_the_z_axis(start, sim.tip_position())  # at home: right is a yaw
+    assert max(abs(off_radius), abs(off_height)) < tol
+    shortest, longest = teleop.speed * (hold - app.render_time - teleop.tick), teleop.speed * (hold + teleop.tick)
+    assert shortest - tol <= arc <= longest + tol, arc
+    assert app.renders >= 2  # the image followed the jog
