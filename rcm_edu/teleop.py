@@ -607,7 +607,8 @@ class Teleop:
         :attr:`mode`, or, just after everything was released, runs one segment at zero velocity
         so the robot comes to rest. Updates the views. While :attr:`blocked` gives a reason it
         moves nothing and forgets the held keys; afterwards input is ignored until it has read
-        zero once (a stick held through the pause must be released and pushed again).
+        zero once (a stick held through the pause must be released and pushed again), unless it is
+        new: a button click or a key pressed anew (not its auto-repeat).
         """
         dt = self._check_dt(self.tick if dt is None else dt)
         reason = self.blocked() if self.blocked is not None else None
@@ -622,7 +623,7 @@ class Teleop:
         u = self.input()
         active = bool(np.any(u != 0.0))
         if self._await_release:  # after a pause, inputs held through it count only once released
-            if active:
+            if active and not self._nudges:  # a click is new input (the pause forgot the earlier ones)
                 return False
             self._await_release = False
         if self._nudges:  # a click jogs for exactly its time, in simulated time: the step ends with it
@@ -818,6 +819,8 @@ class Teleop:
             self._keys.clear()
         elif kind == "keydown" and key in KEYMAP:
             self._keys[key] = _wall_clock()
+            if not event.get("repeat"):  # a new press, not a key held through a pause: it counts
+                self._await_release = False
             self.wake()
         elif kind == "keyup":
             self._keys.pop(key, None)
@@ -888,10 +891,11 @@ def attach(app, **kwargs) -> Teleop:
     The policy: **a click cancels jogging.** While the app moves the needle to a click (``app.busy``)
     every loop step of the teleop moves nothing and says why; held keys are forgotten and a stick held
     through the click's motion does not resume by itself, not even when it jitters or a key repeats
-    (the input must read zero once: release and push again), so the two never fight over the motors.
-    Between clicks the teleop jogs ``app.sim`` (followed to a new sim when the app replaces it), the
-    3-D view follows every step, and the app's camera image (the frame a click is measured on) is
-    re-rendered every :data:`FOLLOW_PERIOD` s while moving and once when the robot stops.
+    (the input must read zero once: release and push again), so the two never fight over the motors;
+    a jog button clicked or a key pressed after the motion jogs at once. Between clicks the teleop jogs
+    ``app.sim`` (followed to a new sim when the app replaces it), the 3-D view follows every step, and
+    the app's camera image (the frame a click is measured on) is re-rendered :data:`FOLLOW_PERIOD` s
+    after its last render while moving and once when the robot stops.
 
     ``app`` needs ``sim``, ``viewer``, ``busy``, ``refresh()`` and a ``widget`` (a Box) to append the
     panel to; ``kwargs`` go to :class:`Teleop`. Returns the teleop.

@@ -12,7 +12,6 @@ import selectors
 import time
 import types
 
-import ipywidgets
 import numpy as np
 import pybullet
 import pytest
@@ -667,18 +666,17 @@ def test_button_jogging_waits_at_most_its_queue_limit_and_says_when_a_click_is_i
     assert path == pytest.approx(tp.NUDGE_QUEUE_LIMIT * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
 
 
-class SlowApp:
-    """What :func:`rcm_edu.teleop.attach` needs of a click app, with a camera render that takes ``render_time``
-    s of the virtual wall clock of ``loop``, as a 1280x720 frame does on a busy 2-core machine."""
+class SlowApp(StandInApp):
+    """A stand-in app whose camera render takes ``render_time`` s of the virtual wall clock of ``loop``, as a
+    1280x720 frame does on a busy 2-core machine."""
 
     def __init__(self, sim, loop, render_time):
-        self.sim, self.viewer, self.busy = sim, None, False
-        self.widget = ipywidgets.VBox()
-        self.loop, self.render_time, self.renders = loop, render_time, 0
+        super().__init__(sim)
+        self.loop, self.render_time = loop, render_time
 
     def refresh(self):
+        super().refresh()
         self.loop.now += self.render_time
-        self.renders += 1
 
 
 def test_a_key_held_inside_a_slow_app_jogs_about_as_long_as_it_is_held(sim, monkeypatch):
@@ -710,4 +708,33 @@ def test_a_key_held_inside_a_slow_app_jogs_about_as_long_as_it_is_held(sim, monk
     assert max(abs(off_radius), abs(off_height)) < tol
     shortest, longest = teleop.speed * (hold - app.render_time - teleop.tick), teleop.speed * (hold + teleop.tick)
     assert shortest - tol <= arc <= longest + tol, arc
-    assert app.renders >= 2  # the image followed the jog
+    assert len(app.frames) >= 2  # the image followed the jog
+
+
+def test_after_a_click_in_the_app_a_button_or_a_key_pressed_anew_jogs_at_once(sim):
+    """A click's motion pauses the teleop and inputs held through it wait for a release; new input does not:
+    a button click jogs its NUDGE_TIME (it moved nothing before), a key pressed anew moves the tip."""
+    app = StandInApp(sim)
+    teleop = tp.attach(app)
+    teleop._on_key({"type": "keydown", "key": "ArrowLeft"})  # held through the click's motion
+    app.busy = True
+    assert teleop.step() is False and "jogging paused" in teleop.note
+    app.busy = False
+    teleop._on_key({"type": "keydown", "key": "ArrowLeft", "repeat": True})
+    assert teleop.step() is False  # its auto-repeat does not resume the jog
+    teleop._on_key({"type": "keyup", "key": "ArrowLeft"})
+    tips = [sim.tip_position()]
+    button(teleop, "\u2192").click()
+    while teleop.step():
+        tips.append(sim.tip_position())
+    tips.append(sim.tip_position())
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(tp.NUDGE_TIME * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
+    app.busy = True
+    teleop.step()
+    app.busy = False
+    before = sim.tip_position()
+    teleop._on_key({"type": "keydown", "key": "ArrowRight"})  # a new press
+    assert teleop.step() is True
+    assert np.linalg.norm(sim.tip_position() - before) > 0.5 * teleop.tick * teleop.speed
+    teleop.close()
