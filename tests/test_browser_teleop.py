@@ -26,6 +26,8 @@ from rcm_edu import control
 from rcm_edu import teleop as tp
 from rcm_edu.params import CameraSpec
 
+pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
+
 sim = rcm_edu.RCMSim(camera=CameraSpec(160, 90))
 teleop = rcm_edu.Teleop(sim, preview=CameraSpec(160, 90))
 teleop.widget
