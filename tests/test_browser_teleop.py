@@ -20,13 +20,11 @@ import rcm_edu
 from rcm_edu import control
 from rcm_edu import teleop as tp
 
+pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
+
 NOTEBOOK = """\
 import rcm_edu
-from rcm_edu import control
-from rcm_edu import teleop as tp
 from rcm_edu.params import CameraSpec
-
-pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
 
 sim = rcm_edu.RCMSim(camera=CameraSpec(160, 90))
 teleop = rcm_edu.Teleop(sim, preview=CameraSpec(160, 90))
@@ -49,8 +47,6 @@ FAKE_PAD = """
 #: The teleop panel inside the click app, as notebook 04b shows it: a 1280x720 camera, the 3-D view.
 IN_THE_APP = """\
 import rcm_edu
-from rcm_edu import control
-from rcm_edu import teleop as tp
 from rcm_edu import teleop as tp
 
 app = rcm_edu.ClickApp()
