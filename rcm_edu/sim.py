@@ -31,6 +31,12 @@ GRAVITY = (0.0, 0.0, -9.81)
 CONTROL_TIME_STEP = 1e-3
 #: Collision filter groups (bits): the table and targets, and the robot's links.
 SCENE_GROUP, ROBOT_GROUP = 1, 2
+#: How far past a joint limit (rad or m) PyBullet may leave a joint that still counts as at the limit
+#: (:attr:`RCMSim.q`). Its limit constraint and servos are that soft: measured, up to 2.5e-6 rad past
+#: during a jog into a limit under the position servo and 7.6e-6 after a computed-torque move ended at
+#: one. A tenth of a milliradian moves the tip at most 45 micrometres (d <= 0.45 m), within
+#: ``control.SPEC.tolerance``; beyond it a joint really is outside its limits.
+LIMIT_TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,9 +283,17 @@ class RCMSim:
 
     @property
     def q(self) -> np.ndarray:
-        """The joint values ``(theta1, theta2, d)`` read from PyBullet (rad, rad, m)."""
+        """The joint values ``(theta1, theta2, d)`` read from PyBullet (rad, rad, m), where motions start.
+
+        A joint at most :data:`LIMIT_TOLERANCE` past a limit reads as at the limit: PyBullet's servos
+        leave a joint stopped at a limit microradians past it, a pose nothing may be asked to start
+        from (every plan and view checks its poses against the limits). The logs of :meth:`run` keep
+        PyBullet's own values.
+        """
         states = pybullet.getJointStates(self.robot_id, self.joint_indices, physicsClientId=self.client)
-        return np.array([s[0] for s in states])
+        q = np.array([s[0] for s in states])
+        inside = np.clip(q, self.params.limits[:, 0], self.params.limits[:, 1])
+        return np.where(np.abs(q - inside) <= LIMIT_TOLERANCE, inside, q)
 
     @property
     def qd(self) -> np.ndarray:
@@ -403,11 +417,14 @@ class RCMSim:
         :class:`~rcm_edu.control.BuiltinPosition` runs PyBullet's POSITION_CONTROL with those limits
         as its maximum forces. Afterwards the joints hold the final pose with POSITION_CONTROL.
 
+        Every command sent is stepped: the log's last state gets none (PyBullet would add a torque
+        sent after the last step to the next motion's first step), and its ``tau`` row repeats the
+        effort of the step that led to it.
+
         A generator, so that a caller (the click app) can render or serve events between chunks:
-        it yields the simulated time (s) every ``chunk`` physics steps, just after the step's
-        command has been sent, starting at t = 0 (the first command), and returns the
-        :class:`~rcm_edu.control.Response`. Closing it early stops the motion where it is
-        (the joints then hold that pose).
+        it yields the simulated time (s) every ``chunk`` physics steps, just before the step's
+        command is sent, starting at t = 0, and returns the :class:`~rcm_edu.control.Response`.
+        Closing it early stops the motion where it is (the joints then hold that pose).
         """
         if int(chunk) != chunk or chunk < 1:
             raise InputError(f"chunk must be an integer >= 1 physics steps, got {chunk!r}")
@@ -443,6 +460,11 @@ class RCMSim:
                 log["q"][k], log["qd"][k] = q, qd
                 log["tip"][k] = pybullet.getLinkState(body, self.tip_link, computeForwardKinematics=True,
                                                       physicsClientId=cid)[4]
+                if k % chunk == 0:  # before this step's command: closed here, the motion leaves none pending
+                    yield float(t[k])
+                if k == n:  # no step follows the last state, so no command: PyBullet would apply it later
+                    log["tau"][k] = log["tau"][k - 1] if k else 0.0
+                    break
                 if torque_mode:
                     wanted = controller.effort(q, qd, q_ref[k], qd_ref[k], qdd_ref[k], self.model, e_int)
                     tau = np.clip(wanted, -limits, limits)
@@ -457,10 +479,7 @@ class RCMSim:
                         physicsClientId=cid,
                     )
                     tau = None
-                if k % chunk == 0:
-                    yield float(t[k])
-                if k < n:
-                    pybullet.stepSimulation(physicsClientId=cid)
+                pybullet.stepSimulation(physicsClientId=cid)
                 if tau is None:  # the effort the position motors applied over that step
                     states = pybullet.getJointStates(body, joints, physicsClientId=cid)
                     tau = np.array([s[3] for s in states])

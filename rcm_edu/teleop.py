@@ -36,7 +36,8 @@ at the home pose (image right is -theta1, image up is +theta2).
 
 Keyboard fallback (:class:`Teleop`'s key pad, via ipyevents; hover it): arrow keys = left stick,
 W / S (or PageUp / PageDown) = insert / retract, H = home, M = mode. The on-screen buttons jog
-for :data:`NUDGE_TIME` each click. All three go through the same velocity command.
+for :data:`NUDGE_TIME` of simulated time each click, and clicks add up. All three go through the
+same velocity command.
 
 The loop
 --------
@@ -44,7 +45,10 @@ A held stick sends no new widget messages, so a task on the kernel's asyncio eve
 thread racing PyBullet) advances the motion every :data:`TICK` s while any input is deflected,
 one :meth:`Teleop.step` of ``TICK`` s of simulated time each; when everything is released or
 the gamepad disconnects it runs one last segment at zero velocity (the robot stops where the
-reference is, no jump) and ends.
+reference is, no jump) and ends. A step that took longer (a render) is followed by steps back to
+back until the simulated time has caught up with the wall clock (:data:`CATCH_UP_LIMIT`), so a held
+input moves the tip about as far as its hold time says; a button click jogs its
+:data:`NUDGE_TIME` of simulated time whatever the wall time.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ import asyncio
 import io
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -92,8 +97,14 @@ MAX_DAMPING = 0.02
 TICK = 0.05
 #: How long one click of an on-screen button jogs, s of simulated time.
 NUDGE_TIME = 0.25
+#: At most this much button jogging waits its turn, s of simulated time (8 clicks); a click beyond it is ignored.
+NUDGE_QUEUE_LIMIT = 2.0
 #: A key with no keydown (auto-repeat) for this long (s, wall clock) counts as released.
 KEY_TIMEOUT = 1.0
+#: When a step took long (a render on a busy machine), the live loop runs its next steps back to back until
+#: the simulated time has caught up with the wall clock; it stays at most this far behind (s): a longer
+#: stall of the kernel is not made up for.
+CATCH_UP_LIMIT = 0.5
 #: The tip is kept this high above the table top (z = 0), m.
 TABLE_CLEARANCE = 0.005
 #: The tip stops this far before a target's surface (the scene's boxes and spheres), m: rayTest is
@@ -372,7 +383,7 @@ class Teleop:
         self._q_ref = sim.q
         self._moving = False
         self._plan: tuple[control.Trajectory, float] | None = None
-        self._nudge: tuple[np.ndarray, float] | None = None
+        self._nudges: deque[tuple[np.ndarray, float]] = deque()  # button clicks: (u, simulated time left)
         self._keys: dict[str, float] = {}
         self._await_release = False  # set by a pause (blocked): input is ignored until it has read zero
         self._task: asyncio.Task | None = None
@@ -574,14 +585,14 @@ class Teleop:
             bad = [i for i, x in enumerate(axes) if not (isinstance(x, (int, float)) and -1 <= x <= 1)]
             self.input_note = f"gamepad axis {bad[0]} sent {axes[bad[0]]!r}: cleaned" if bad else ""
             u += gamepad_input(axes, buttons)
-        now = time.monotonic()
+        now = _wall_clock()
         for key, pressed_at in list(self._keys.items()):
             if now - pressed_at > KEY_TIMEOUT:
                 del self._keys[key]
             else:
                 u += KEYMAP[key]
-        if self._nudge is not None:
-            u += self._nudge[0]
+        if self._nudges:
+            u += self._nudges[0][0]
         return limit_norm(np.clip(u, -1.0, 1.0))
 
     def joint_rates(self, u) -> np.ndarray:
@@ -596,12 +607,14 @@ class Teleop:
         :attr:`mode`, or, just after everything was released, runs one segment at zero velocity
         so the robot comes to rest. Updates the views. While :attr:`blocked` gives a reason it
         moves nothing and forgets the held keys; afterwards input is ignored until it has read
-        zero once (a stick held through the pause must be released and pushed again).
+        zero once (a stick held through the pause must be released and pushed again), unless it is
+        new: a button click or a key pressed anew (not its auto-repeat).
         """
-        dt = self.tick if dt is None else dt
+        dt = self._check_dt(self.tick if dt is None else dt)
         reason = self.blocked() if self.blocked is not None else None
         if reason:  # another motion owns the robot: no physics here, nothing to resume
-            self._moving, self._plan, self._nudge = False, None, None
+            self._moving, self._plan = False, None
+            self._nudges.clear()
             self._keys.clear()
             self._await_release = True
             self.note = f"jogging paused: {reason}"
@@ -610,12 +623,14 @@ class Teleop:
         u = self.input()
         active = bool(np.any(u != 0.0))
         if self._await_release:  # after a pause, inputs held through it count only once released
-            if active:
+            if active and not self._nudges:  # a click is new input (the pause forgot the earlier ones)
                 return False
             self._await_release = False
-        if self._nudge is not None:
-            remaining = self._nudge[1] - dt
-            self._nudge = (self._nudge[0], remaining) if remaining > 1e-9 else None
+        if self._nudges:  # a click jogs for exactly its time, in simulated time: the step ends with it
+            u_click, left = self._nudges.popleft()
+            dt = max(min(dt, left), CONTROL_TIME_STEP)
+            if left - dt > 1e-9:
+                self._nudges.appendleft((u_click, left - dt))
         if self._plan is not None:
             if not active:
                 self._play_plan(dt)
@@ -644,7 +659,7 @@ class Teleop:
     def stop(self) -> None:
         """Forget every input (keys, nudge, a planned home motion); the loop stops the robot and ends."""
         self._keys.clear()
-        self._nudge = None
+        self._nudges.clear()
         self._plan = None
 
     def wake(self) -> None:
@@ -671,7 +686,7 @@ class Teleop:
                 return
             if not moving:
                 return
-            next_time += self.tick
+            next_time = max(next_time + self.tick, loop.time() - CATCH_UP_LIMIT)
             await asyncio.sleep(max(0.0, next_time - loop.time()))
 
     # -- views and listeners -----------------------------------------------------------------
@@ -779,8 +794,19 @@ class Teleop:
         self.status.value = self._status_html(self._shown_q())
 
     def nudge(self, u) -> None:
-        """Jog with the command ``u = (right, down, in)`` for :data:`NUDGE_TIME` s (an on-screen button)."""
-        self._nudge = (limit_norm(np.clip(as_vectors(u, "u"), -1, 1)), NUDGE_TIME)
+        """Jog with the command ``u = (right, down, in)`` for :data:`NUDGE_TIME` s of simulated time (a button).
+
+        Clicks add up, in order: each waits for the ones before it, so n clicks of one button jog
+        ``n * NUDGE_TIME * speed`` however long the loop's steps take in wall time. At most
+        :data:`NUDGE_QUEUE_LIMIT` s wait; a click beyond that is ignored and :attr:`note` says so.
+        """
+        u = limit_norm(np.clip(as_vectors(u, "u"), -1, 1))
+        waiting = sum(left for _, left in self._nudges)
+        if waiting + NUDGE_TIME > NUDGE_QUEUE_LIMIT + 1e-9:
+            self.note = f"click ignored: {waiting:.2f} s of button jogging still to go"
+            self.status.value = self._status_html(self._shown_q())
+            return
+        self._nudges.append((u, NUDGE_TIME))
         self.wake()
 
     def _start_home(self) -> None:
@@ -792,7 +818,9 @@ class Teleop:
         if kind == "mouseleave":
             self._keys.clear()
         elif kind == "keydown" and key in KEYMAP:
-            self._keys[key] = time.monotonic()
+            self._keys[key] = _wall_clock()
+            if not event.get("repeat"):  # a new press, not a key held through a pause: it counts
+                self._await_release = False
             self.wake()
         elif kind == "keyup":
             self._keys.pop(key, None)
@@ -844,9 +872,17 @@ class Teleop:
             widget.close()
 
 
-#: While jogging inside an app, its camera image is re-rendered at most this often, s of wall time
-#: (a full-size TinyRenderer frame takes about 0.4 s); always once the robot has stopped.
+#: While jogging inside an app, its camera image is re-rendered once this much wall time (s) has passed since
+#: the last render ended (a full-size TinyRenderer frame takes 0.2 to 0.5 s); always once the robot has stopped.
 FOLLOW_PERIOD = 0.3
+
+
+def _wall_clock() -> float:
+    """Wall time, s: the running event loop's clock (the kernel's), else ``time.monotonic()``."""
+    try:
+        return asyncio.get_running_loop().time()
+    except RuntimeError:
+        return time.monotonic()
 
 
 def attach(app, **kwargs) -> Teleop:
@@ -855,10 +891,11 @@ def attach(app, **kwargs) -> Teleop:
     The policy: **a click cancels jogging.** While the app moves the needle to a click (``app.busy``)
     every loop step of the teleop moves nothing and says why; held keys are forgotten and a stick held
     through the click's motion does not resume by itself, not even when it jitters or a key repeats
-    (the input must read zero once: release and push again), so the two never fight over the motors.
-    Between clicks the teleop jogs ``app.sim`` (followed to a new sim when the app replaces it), the
-    3-D view follows every step, and the app's camera image (the frame a click is measured on) is
-    re-rendered every :data:`FOLLOW_PERIOD` s while moving and once when the robot stops.
+    (the input must read zero once: release and push again), so the two never fight over the motors;
+    a jog button clicked or a key pressed after the motion jogs at once. Between clicks the teleop jogs
+    ``app.sim`` (followed to a new sim when the app replaces it), the 3-D view follows every step, and
+    the app's camera image (the frame a click is measured on) is re-rendered :data:`FOLLOW_PERIOD` s
+    after its last render while moving and once when the robot stops.
 
     ``app`` needs ``sim``, ``viewer``, ``busy``, ``refresh()`` and a ``widget`` (a Box) to append the
     panel to; ``kwargs`` go to :class:`Teleop`. Returns the teleop.
@@ -869,10 +906,10 @@ def attach(app, **kwargs) -> Teleop:
         return "the needle is moving to a click" if app.busy else None
 
     def follow(t: Teleop) -> None:
-        now = time.perf_counter()
-        if not t.moving or now - rendered[0] >= FOLLOW_PERIOD:
+        if not t.moving or _wall_clock() - rendered[0] >= FOLLOW_PERIOD:
             app.refresh()
-            rendered[0] = now
+            rendered[0] = _wall_clock()  # from the render's end: one that takes longer than the period leaves
+            # time for the steps after it to catch up with the wall clock
 
     teleop = Teleop(app.sim, app.viewer, preview=None, blocked=blocked, **kwargs)
     teleop._follow = lambda: app.sim  # every entry point (command, home, the buttons) drives app.sim
