@@ -7,6 +7,12 @@ without an address, which listens on every interface. :class:`LoopbackBridge` bu
 tornado application (same handlers) from :class:`LoopbackApplication`, whose ``listen`` binds
 127.0.0.1, so both sockets are loopback-only.
 
+Loopback is not enough against a web page: a page from a foreign site can make the browser reach
+127.0.0.1 under a name of its own (DNS rebinding). The page and the websocket therefore refuse a
+request whose ``Host`` is not ``127.0.0.1`` or ``localhost``, or whose ``Origin`` (sent by browsers)
+names another host (:func:`local_request`), with 403. The ZMQ socket takes no such check: any
+process of this machine may connect to it (see the README's section on the 3-D view).
+
 Protocol: once both sockets listen, the process prints one line on stdout,
 ``ready web_url=... zmq_url=... skipped=7000,7001`` (the ports it found in use), then writes
 nothing more there. It exits when its parent process is gone (checked twice a second), or on
@@ -19,6 +25,7 @@ import argparse
 import errno
 import os
 import sys
+import urllib.parse
 import warnings
 
 import tornado.ioloop
@@ -37,10 +44,45 @@ with warnings.catch_warnings():
     )
 
 HOST = "127.0.0.1"
+#: The host names a request may carry in its Host and Origin headers.
+LOCAL_NAMES = ("127.0.0.1", "localhost")
 #: How many ports upward from the requested one are tried before giving up.
 PORT_ATTEMPTS = 100
 #: How often (s) the server checks that its parent is alive.
 PARENT_POLL_S = 0.5
+
+
+def local_request(host: str, origin: str | None) -> bool:
+    """Whether a request with ``Host: host`` and ``Origin: origin`` (None: absent) comes from a local page.
+
+    >>> local_request("127.0.0.1:7000", "http://127.0.0.1:7000"), local_request("evil.example:7000", None)
+    (True, False)
+    """
+    name = urllib.parse.urlsplit(f"//{host}").hostname
+    if name not in LOCAL_NAMES:
+        return False
+    return origin is None or urllib.parse.urlsplit(origin).hostname in LOCAL_NAMES
+
+
+class LocalStaticFileHandler(StaticFileHandlerNoCache):
+    """meshcat's page and its scripts, for local requests only (403 otherwise)."""
+
+    def prepare(self):
+        if not local_request(self.request.host, self.request.headers.get("Origin")):
+            raise tornado.web.HTTPError(403, "foreign Host or Origin")
+        return super().prepare()
+
+
+class LocalWebSocketHandler(WebSocketHandler):
+    """meshcat's scene websocket, for local pages only: a foreign Host or Origin gets 403 before the upgrade."""
+
+    def prepare(self):
+        if not local_request(self.request.host, self.request.headers.get("Origin")):
+            raise tornado.web.HTTPError(403, "foreign Host or Origin")
+        return super().prepare()
+
+    def check_origin(self, origin: str) -> bool:
+        return local_request(self.request.host, origin) and super().check_origin(origin)
 
 
 class LoopbackApplication(tornado.web.Application):
@@ -65,10 +107,11 @@ class LoopbackBridge(ZMQWebSocketBridge):
         self.zmq_url = self.zmq_socket.getsockopt_string(zmq.LAST_ENDPOINT)
 
     def make_app(self):
-        # The handlers of ZMQWebSocketBridge.make_app (meshcat 0.3.2); a test checks they match.
+        # The handlers of ZMQWebSocketBridge.make_app (meshcat 0.3.2), checked for local requests; a test
+        # checks they match.
         return LoopbackApplication([
-            (r"/static/(.*)", StaticFileHandlerNoCache, {"path": VIEWER_ROOT, "default_filename": VIEWER_HTML}),
-            (r"/", WebSocketHandler, {"bridge": self}),
+            (r"/static/(.*)", LocalStaticFileHandler, {"path": VIEWER_ROOT, "default_filename": VIEWER_HTML}),
+            (r"/", LocalWebSocketHandler, {"bridge": self}),
         ])
 
 

@@ -36,10 +36,13 @@ move has ended.
 from __future__ import annotations
 
 import asyncio
+import collections
 import html
 import io
 import math
+import re
 import time
+import urllib.parse
 from dataclasses import dataclass, field, replace
 
 import ipywidgets as widgets
@@ -67,8 +70,12 @@ LIVE_PERIOD = 0.15
 #: How far before the clicked point the insertion line must be free of objects, m (rayTest is
 #: approximate to about a millimetre on small shapes).
 LINE_MARGIN = 3e-3
-#: The resolutions offered, (width, height) in pixels.
+#: The resolutions offered, (width, height) in pixels (each within :data:`MAX_APP_RESOLUTION`).
 RESOLUTIONS = {"1280×720": (1280, 720), "640×360": (640, 360)}
+#: The largest camera the app may offer, (width, height) in pixels (about 150 MB per kernel at 1280x720).
+MAX_APP_RESOLUTION = (1920, 1080)
+#: How many results :attr:`ClickApp.results` keeps (the newest; about 0.3 MB each, the joint logs).
+RESULTS_KEPT = 50
 #: The playback speeds offered: simulated seconds per wall second (inf: as fast as the machine goes).
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "fastest": math.inf}
 VIEWS = ("RGB", "depth", "segmentation")
@@ -133,6 +140,92 @@ def centre_pixel(frame: Frame, body: int) -> np.ndarray:
         raise NoSurfaceError(f"body {body} is not seen in this {frame.camera.width}x{frame.camera.height} frame")
     k = np.argmin((u - u.mean()) ** 2 + (v - v.mean()) ** 2)
     return np.array([float(u[k]), float(v[k])])
+
+
+# --------------------------------------------------------------------------------------------
+# The page's query (``make app``: ``?resolution=640x360&seed=3&viewer=off``).
+
+#: The query parameters the page takes; ``token`` (the server's access token) passes through unread.
+QUERY_PARAMETERS = ("resolution", "seed", "viewer")
+#: The longest query read, characters, and the most ``name=value`` fields in it.
+MAX_QUERY_LENGTH, MAX_QUERY_FIELDS = 500, 8
+#: The largest scene seed a query may ask for.
+MAX_QUERY_SEED = 999_999_999
+
+
+@dataclass(frozen=True)
+class AppQuery:
+    """The app's options from the page's query: camera ``resolution`` (width, height) px, scene ``seed``,
+    ``viewer`` (the 3-D view on or off)."""
+
+    resolution: tuple[int, int] = (1280, 720)
+    seed: int = 0
+    viewer: bool = True
+
+
+def parse_query(query: str) -> AppQuery:
+    """The :class:`AppQuery` of a URL query string (without its ``?``); :class:`InputError` for a bad one.
+
+    Nothing is converted before it is checked: a size must be one the app offers
+    (:data:`RESOLUTIONS`, spelt ``640x360``), a seed at most nine digits, ``viewer`` ``on`` or ``off``.
+    An unknown or repeated parameter is refused, so that a typo is not silently ignored.
+
+    >>> parse_query("resolution=640x360&seed=3")
+    AppQuery(resolution=(640, 360), seed=3, viewer=True)
+    >>> parse_query("resolution=999999x999999")
+    Traceback (most recent call last):
+    ...
+    rcm_edu.errors.InputError: ?resolution=999999x999999 is not a size the app offers: use 1280x720 or 640x360
+    """
+    if not isinstance(query, str):
+        raise InputError(f"the query must be a string, got {type(query).__name__}")
+    if len(query) > MAX_QUERY_LENGTH:
+        raise InputError(f"the query is {len(query)} characters long, more than the {MAX_QUERY_LENGTH} read")
+    try:
+        fields = urllib.parse.parse_qsl(query, keep_blank_values=True, max_num_fields=MAX_QUERY_FIELDS)
+    except ValueError:
+        raise InputError(f"the query has more than {MAX_QUERY_FIELDS} parameters") from None
+    values = {}
+    for name, value in fields:
+        if name == "token":
+            continue
+        if name not in QUERY_PARAMETERS:
+            known = ", ".join(f"?{p}=" for p in QUERY_PARAMETERS)
+            raise InputError(f"?{_shown(name)}= is not a parameter of the app (it takes {known})")
+        if name in values:
+            raise InputError(f"?{name}= is given twice ({_shown(values[name])!r} and {_shown(value)!r}): give it once")
+        values[name] = value.strip()
+    sizes = {f"{w}x{h}": (w, h) for w, h in RESOLUTIONS.values()}
+    options = AppQuery()
+    if "resolution" in values:
+        text = values["resolution"].lower().replace("×", "x")
+        if text not in sizes:
+            raise InputError(f"?resolution={_shown(values['resolution'])} is not a size the app offers: "
+                             f"use {' or '.join(sizes)}")
+        options = replace(options, resolution=sizes[text])
+    if "seed" in values:
+        if not re.fullmatch(r"[0-9]{1,9}", values["seed"]):
+            raise InputError(f"?seed={_shown(values['seed'])} is not a scene seed: use a whole number "
+                             f"from 0 to {MAX_QUERY_SEED}")
+        options = replace(options, seed=int(values["seed"]))
+    if "viewer" in values:
+        if values["viewer"] not in ("on", "off"):
+            raise InputError(f"?viewer={_shown(values['viewer'])}: use on or off")
+        options = replace(options, viewer=values["viewer"] == "on")
+    return options
+
+
+def bad_query_html(message: str) -> str:
+    """The app's message for a bad query, an HTML fragment (the page and the server's refusal show it)."""
+    sizes = ", ".join(f"<code>?resolution={w}x{h}</code>" for w, h in RESOLUTIONS.values())
+    return (f'<div class="rcm-bad-query"><p style="color:#c00"><b>The app did not start:</b> '
+            f"{html.escape(message)}.</p><p>Query parameters: {sizes}, <code>?seed=3</code>, "
+            "<code>?viewer=off</code>; none for the defaults (1280x720, seed 0, with the 3-D view).</p></div>")
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    """``text`` cut to ``limit`` characters for a message."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 # --------------------------------------------------------------------------------------------
@@ -224,8 +317,10 @@ class ClickApp:
         The frame on screen: clicks are read from it.
     widget : ipywidgets.VBox
         What a notebook displays.
-    results : list of ClickResult
-        Every click so far, refused ones included.
+    results : collections.deque of ClickResult
+        The last :data:`RESULTS_KEPT` clicks and home moves, refused ones included, oldest first.
+    clicks : int
+        How many clicks and home moves so far, refused ones included.
 
     Examples
     --------
@@ -252,13 +347,15 @@ class ClickApp:
 
             viewer = Viewer(self.sim.params, self.sim.scene, self.sim.camera)
         self.viewer = viewer or None
-        self.results: list[ClickResult] = []
+        self.results: collections.deque[ClickResult] = collections.deque(maxlen=RESULTS_KEPT)
+        self.clicks = 0
         self.frame: Frame | None = None
         self._busy = False
         self._task: asyncio.Task | None = None
         self._steps = None  # the pipeline generator the task drives
         self._attached: list = []  # teleops attached with rcm_edu.teleop.attach: closed with the app
         self._marker: np.ndarray | None = None
+        self._view_off_shown = False
         self._state = "idle"
         self._last: ClickResult | None = None
         self._build_widgets()
@@ -607,6 +704,7 @@ class ClickApp:
 
     def _record(self, result: ClickResult, keep_status: bool = False) -> ClickResult:
         self.results.append(result)
+        self.clicks += 1
         if keep_status and self._last is not None:
             self._set_message(result.message)
         else:
@@ -681,7 +779,7 @@ class ClickApp:
         if result is not None:
             self._last = result
         r = self._last or ClickResult(True, "click a target in the camera image")
-        clicks = len(self.results)
+        clicks = self.clicks
 
         def mm(p):
             return "" if p is None else ", ".join(f"{1e3 * x:.3f}" for x in p)
@@ -702,6 +800,9 @@ class ClickApp:
             ("error", "tip error", "" if r.error is None else f"{1e3 * r.error:.3f}", "mm, |tip - clicked point|"),
             ("message", "message", r.message, ""),
         ]
+        if self.viewer is not None and self.viewer.offline:
+            rows.append(("view3d", "3-D view", "off", self.viewer.offline))
+            self._show_view_off()
         body = "".join(
             f'<tr><th style="text-align:left;padding-right:1em;white-space:nowrap">{html.escape(label)}</th>'
             f'<td data-field="{key}" style="padding-right:1em">{html.escape(value)}</td>'
@@ -709,6 +810,14 @@ class ClickApp:
             for key, label, value, unit in rows
         )
         self.status.value = f'<table class="rcm-status-table" style="font-size:90%;line-height:1.3">{body}</table>'
+
+    def _show_view_off(self) -> None:
+        """Replace the 3-D view by a note, once, when its server is found dead (clicks carry on)."""
+        if self._view_off_shown:
+            return
+        self._view_off_shown = True
+        self.view3d.outputs = ()
+        self.view3d.append_display_data(self.viewer.cell())
 
     @staticmethod
     def _check_speed(speed) -> float:

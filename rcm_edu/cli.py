@@ -6,6 +6,9 @@ Commands:
     demo [--out PNG] [--seed N] [--resolution WxH]
                               click each target's centre pixel headless (no browser, no 3-D view); print a table
                               (pixel, world point, tip error in mm) and write the camera view with the clicks marked
+    app [--port P] [--max-kernels K] [--idle-timeout S]
+                              serve the click app on 127.0.0.1 with a token (``make app``; see rcm_edu.serve);
+                              --port 0 picks a free port
 """
 
 from __future__ import annotations
@@ -26,6 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--out", default=Path("click_demo.png"), type=Path, help="the PNG to write")
     demo.add_argument("--seed", default=0, type=int, help="the scene's seed")
     demo.add_argument("--resolution", default="1280x720", help="camera size, WIDTHxHEIGHT pixels")
+    app = commands.add_parser("app", help="serve the click app on 127.0.0.1 with a token (Voila in a Jupyter server)")
+    app.add_argument("--port", default=8866, type=int, help="the port on 127.0.0.1 (0: any free one); never moved")
+    app.add_argument("--max-kernels", default=6, type=int, help="how many pages may run at once")
+    app.add_argument("--idle-timeout", default=600, type=int, help="s idle before a kernel no page uses is shut down")
+    app.add_argument("--cull-interval", default=60, type=int, help="how often (s) idle kernels are looked for")
     args = parser.parse_args(argv)
     if args.command == "student":
         from .course import write_student_version
@@ -37,6 +45,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path}" if written else f"kept {path} (your own work; --force replaces it)")
     elif args.command == "demo":
         return run_demo(args.out, args.seed, args.resolution)
+    elif args.command == "app":
+        from .serve import serve_app
+
+        return serve_app(args.port, args.max_kernels, args.idle_timeout, args.cull_interval)
     return 0
 
 

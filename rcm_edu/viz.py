@@ -13,6 +13,12 @@ bridge with both its web and ZMQ sockets on 127.0.0.1 (meshcat 0.3.2's own serve
 every interface). All viewers of a process share that server and so one scene: a new viewer
 clears and redraws it.
 
+A dead server (exited, or not answering within :data:`REPLY_TIMEOUT_MS`) is noticed at the next
+drawing call without waiting when its process has exited (the wait for a reply checks the process
+every :data:`POLL_MS`): the viewer logs one warning, :attr:`Viewer.offline` says why, and from then
+on its drawing calls do nothing, so a script or the click app carries on without the 3-D view.
+A new :class:`Viewer` starts a new server.
+
 The mechanism drawn is the parallelogram linkage; the mechanism simulated (PyBullet) and
 solved (:mod:`rcm_edu.kinematics`) is the equivalent RRP chain. Both put the needle on the
 same line through the remote centre.
@@ -21,7 +27,6 @@ same line through the remote centre.
 from __future__ import annotations
 
 import atexit
-import contextlib
 import html
 import logging
 import os
@@ -42,6 +47,7 @@ with warnings.catch_warnings():
     warnings.filterwarnings("ignore", "zmq.eventloop.ioloop is deprecated", DeprecationWarning)
     import meshcat.animation
     import meshcat.geometry as g
+    import umsgpack
     from meshcat.visualizer import ViewerWindow, Visualizer
 
 from .camera import PinholeCamera
@@ -59,6 +65,8 @@ DEFAULT_PORT = 7000
 START_TIMEOUT_S = 60.0
 #: How long (ms) to wait for the server to answer one command.
 REPLY_TIMEOUT_MS = 20_000
+#: How often (ms) a wait for a reply checks that the server process still runs.
+POLL_MS = 100
 #: Root of everything this module draws in the meshcat tree.
 ROOT = "/rcm_edu"
 
@@ -210,43 +218,77 @@ def _stop_server() -> None:
 
 
 class _Window(ViewerWindow):
-    """meshcat's connection to a server, for a server we started: no print, timeouts, close()."""
+    """meshcat's connection to a server we started: no print, a dead server noticed, close().
 
-    def __init__(self, zmq_url: str, web_url: str):
+    Once the server is found dead (:attr:`gone` says why, logged once), commands are dropped.
+    """
+
+    def __init__(self, server: _ServerProcess):
         # ViewerWindow.__init__ would start a server or print the URL; we do neither.
         self.server_proc = None
-        self.zmq_url = zmq_url
-        self.web_url = web_url
+        self.server = server
+        self.zmq_url = server.zmq_url
+        self.web_url = server.web_url
+        self.gone = ""
         self._send_lock = threading.Lock()
         self.connect_zmq()
 
     def connect_zmq(self):
         super().connect_zmq()
-        self.zmq_socket.setsockopt(zmq.RCVTIMEO, REPLY_TIMEOUT_MS)
         self.zmq_socket.setsockopt(zmq.SNDTIMEO, REPLY_TIMEOUT_MS)
         self.zmq_socket.setsockopt(zmq.LINGER, 0)
 
     def send(self, command):
-        with self._send_lock, self._answering():
-            super().send(command)
+        # The frames of meshcat's ViewerWindow.send; the reply is awaited by _request.
+        data = command.lower()
+        self._request([data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)])
 
     def get_scene(self):
-        with self._send_lock, self._answering():
-            return super().get_scene()
+        reply = self._request([b"get_scene"])
+        if reply is None:
+            raise RuntimeError(f"no scene to read: {self.gone}")
+        return reply.decode("utf-8")
 
-    @contextlib.contextmanager
-    def _answering(self):
-        try:
-            yield
-        except zmq.Again as exc:
-            # A REQ socket that missed its reply is stuck: start a fresh one.
-            self.zmq_socket.close(linger=0)
-            self.connect_zmq()
-            raise RuntimeError(f"the meshcat server at {self.web_url} did not answer within "
-                               f"{REPLY_TIMEOUT_MS / 1000:.0f} s; is it still running?") from exc
+    def _request(self, frames: list[bytes]) -> bytes | None:
+        """Send one request and return the server's reply; None (nothing sent) once the server is gone."""
+        with self._send_lock:
+            if self.gone:
+                return None
+            try:
+                self._check_running()
+                self.zmq_socket.send_multipart(frames)
+                deadline = time.monotonic() + REPLY_TIMEOUT_MS / 1000
+                while not self.zmq_socket.poll(POLL_MS):
+                    self._check_running()
+                    if time.monotonic() > deadline:
+                        raise _ServerGone(f"the meshcat server at {self.web_url} did not answer within "
+                                          f"{REPLY_TIMEOUT_MS / 1000:.0f} s")
+                return self.zmq_socket.recv()
+            except _ServerGone as exc:
+                self._give_up(str(exc))
+            except zmq.Again:
+                self._give_up(f"the meshcat server at {self.web_url} did not take a command within "
+                              f"{REPLY_TIMEOUT_MS / 1000:.0f} s")
+            return None
+
+    def _give_up(self, why: str) -> None:
+        self.gone = why
+        self.zmq_socket.close(linger=0)  # a REQ socket that missed its reply is stuck: never used again
+        log.warning("%s: the 3-D view is off from now on (a new Viewer starts a new server)", why)
+
+    def _check_running(self) -> None:
+        if self.server.owner_pid != os.getpid():
+            return  # inherited through fork: the parent's child, not ours to poll
+        code = self.server.process.poll()
+        if code is not None:
+            raise _ServerGone(f"the meshcat server at {self.web_url} (pid {self.server.pid}) exited with code {code}")
 
     def close(self):
         self.zmq_socket.close(linger=0)
+
+
+class _ServerGone(Exception):
+    """The meshcat server has exited or stopped answering."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -366,7 +408,7 @@ class Viewer:
         self._q = None
         server = _acquire_server(port)
         try:
-            window = _Window(server.zmq_url, server.web_url)
+            window = _Window(server)
         except BaseException:
             _release_server(server)
             raise
@@ -391,6 +433,15 @@ class Viewer:
     def url(self) -> str:
         """The viewer's page, ``http://127.0.0.1:PORT/static/``."""
         return self._server.web_url
+
+    @property
+    def offline(self) -> str:
+        """Why the 3-D view is off ("" while the server answers): its server exited or stopped answering.
+
+        Drawing calls then do nothing (the warning is logged once); :attr:`q` and :attr:`trail` still
+        follow the poses shown. A new :class:`Viewer` starts a new server.
+        """
+        return self._window.gone
 
     @property
     def server_pid(self) -> int:
@@ -494,6 +545,8 @@ class Viewer:
         from IPython.display import HTML, IFrame
 
         self._check_open()
+        if self.offline:
+            return HTML(f"<p>The 3-D view is off: {html.escape(self.offline)}.</p>")
         if static is None:
             static = behind_a_hub()
         if static:
