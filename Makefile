@@ -22,14 +22,17 @@ lab: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
 
-# The click-to-target app alone in the browser (Voila, 127.0.0.1:8866; ?resolution=640x360 for a lighter camera).
+# The click-to-target app alone in the browser: Voila in a Jupyter server on 127.0.0.1:$(APP_PORT) with a token
+# (it prints the URL to open; add &resolution=640x360 for a lighter camera). At most 6 pages at once; a kernel no
+# page uses is shut down after 10 min idle; a taken port is an error, never a move to another port.
+APP_PORT ?= 8866
 app: $(STAMP)
-	$(BIN)/voila --no-browser --Voila.ip=127.0.0.1 --Voila.port=8866 apps/click_app.ipynb
+	$(BIN)/python -m rcm_edu app --port $(APP_PORT)
 
 demo: $(STAMP)
 	$(BIN)/python -m rcm_edu demo --out click_demo.png

@@ -172,8 +172,13 @@ class AppServer(ServerApp):
 
     def start_app(self) -> None:
         super().start_app()
-        token = self.identity_provider.token
-        print(f"rcm_edu app: open http://{HOST}:{self.port}{APP_PATH}?token={token}", flush=True)
+        # The server binds its port in a callback of the loop (initialize queued it): announce after it.
+        self.io_loop.add_callback(self._announce)
+
+    def _announce(self) -> None:
+        """Print the app's URL with its token on stdout, once the port is bound (a bind failure exits before)."""
+        print(f"rcm_edu app: open http://{HOST}:{self.port}{APP_PATH}?token={self.identity_provider.token}",
+              flush=True)
 
 
 class PortTakenError(OSError):

@@ -1,6 +1,7 @@
 """The click app served by Voilà, clicked in a real browser (headless Debian Chromium).
 
-The page is ``apps/click_app.ipynb`` (what ``make app`` serves) at 640x360 with its meshcat view.
+The page is ``apps/click_app.ipynb`` served as ``make app`` serves it (``python -m rcm_edu app``: a
+Jupyter server with a token, the page at ``/app``) at 640x360 with its meshcat view.
 The test aims at a box target's centre pixel from the image element's bounding box, clicks it
 with the mouse, and reads what the kernel did from the status panel in the page: the pixel it
 received, and the tip read from PyBullet after the move. Its oracle runs here, not in the
@@ -8,25 +9,24 @@ kernel: the same deterministic world (seed 0, home pose) and the exact ray-box i
 Under CI (CI=true) the test must run: a missing Chromium fails it instead of skipping.
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-from browser import browser_page, require_chromium, voila_server, wait_for
+from browser import browser_page, require_chromium, wait_for
 from oracles import exact_points
+from test_serve import app_server
 
 from rcm_edu import CameraSpec, RCMSim
 from rcm_edu.app import centre_pixel
 
-APP = Path(__file__).parent.parent / "apps" / "click_app.ipynb"
 SIZE = (640, 360)
 
 
 @pytest.fixture
 def voila_url(tmp_path):
     require_chromium()
-    with voila_server(APP, tmp_path, query=f"?resolution={SIZE[0]}x{SIZE[1]}") as url:
-        yield url
+    with app_server(tmp_path) as server:
+        yield server.url("/app", f"resolution={SIZE[0]}x{SIZE[1]}")
 
 
 def field(page, name: str) -> str:

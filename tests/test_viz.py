@@ -133,7 +133,7 @@ def test_every_socket_of_the_server_is_on_loopback():
 
 
 def test_the_loopback_bridge_serves_the_handlers_of_meshcats_bridge():
-    """LoopbackBridge.make_app repeats meshcat's handler table; this catches drift."""
+    """LoopbackBridge.make_app repeats meshcat's handler table (with local-only subclasses); this catches drift."""
     owner = types.SimpleNamespace()
 
     def table(app):
@@ -141,7 +141,9 @@ def test_the_loopback_bridge_serves_the_handlers_of_meshcats_bridge():
 
     ours = table(LoopbackBridge.make_app(owner))
     theirs = table(ZMQWebSocketBridge.make_app(owner))
-    assert ours == theirs
+    assert [(p, k) for p, _, k in ours] == [(p, k) for p, _, k in theirs]
+    for (_, ours_target, _), (_, their_target, _) in zip(ours, theirs, strict=True):
+        assert issubclass(ours_target, their_target) and ours_target is not their_target
 
 
 def test_viewers_share_one_server_that_stops_with_the_last_one():
@@ -168,13 +170,12 @@ def test_context_manager_closes_and_a_new_viewer_starts_a_new_server():
         assert again.server_pid != pid
 
 
-def test_a_dead_server_gives_a_clear_error_not_a_hang(monkeypatch):
-    monkeypatch.setattr(viz, "REPLY_TIMEOUT_MS", 500)
+def test_a_dead_server_turns_the_view_off_and_a_new_viewer_starts_a_new_one():
     viewer = rcm_edu.Viewer()
     os.kill(viewer.server_pid, signal.SIGKILL)
     assert gone(viewer.server_pid)
-    with pytest.raises(RuntimeError, match="did not answer within"):
-        viewer.show(Q1)
+    viewer.show(Q1)  # no error, no wait: the view is off (tests/test_viz_server.py checks the rest)
+    assert "exited" in viewer.offline
     with rcm_edu.Viewer() as fresh:  # a new viewer starts a new server
         assert fresh.server_pid != viewer.server_pid
         viewer.close()  # the dead server's last viewer: harmless, and the new server stays up
