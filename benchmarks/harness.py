@@ -13,7 +13,7 @@ import numpy as np
 class Row:
     """One line of the results table.
 
-    ``kind`` is "timing" (``median`` seconds per unit, ``ratio`` to ``baseline``) or
+    ``kind`` is "timing" (``median`` seconds per unit, ``ratio`` to ``baseline``), "memory" (``median``: the amount) or
     "accuracy" (``median``, ``p95``, ``max`` of an error in ``unit``) or "rate" (``median``
     per second, ``ratio`` to ``baseline``).
     """

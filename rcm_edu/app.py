@@ -72,7 +72,7 @@ LIVE_PERIOD = 0.15
 LINE_MARGIN = 3e-3
 #: The resolutions offered, (width, height) in pixels (each within :data:`MAX_APP_RESOLUTION`).
 RESOLUTIONS = {"1280×720": (1280, 720), "640×360": (640, 360)}
-#: The largest camera the app may offer, (width, height) in pixels (about 150 MB per kernel at 1280x720).
+#: The largest camera the app may offer, (width, height) in pixels (a page's kernel holds about 200 MB at 1280x720).
 MAX_APP_RESOLUTION = (1920, 1080)
 #: How many results :attr:`ClickApp.results` keeps (the newest; about 0.3 MB each, the joint logs).
 RESULTS_KEPT = 50

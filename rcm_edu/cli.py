@@ -30,10 +30,11 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seed", default=0, type=int, help="the scene's seed")
     demo.add_argument("--resolution", default="1280x720", help="camera size, WIDTHxHEIGHT pixels")
     app = commands.add_parser("app", help="serve the click app on 127.0.0.1 with a token (Voila in a Jupyter server)")
-    app.add_argument("--port", default=8866, type=int, help="the port on 127.0.0.1 (0: any free one); never moved")
-    app.add_argument("--max-kernels", default=6, type=int, help="how many pages may run at once")
-    app.add_argument("--idle-timeout", default=600, type=int, help="s idle before a kernel no page uses is shut down")
-    app.add_argument("--cull-interval", default=60, type=int, help="how often (s) idle kernels are looked for")
+    # Defaults: those of rcm_edu.serve.serve_app (8866, 6 kernels, 600 s, 60 s), not imported here (jupyter_server).
+    app.add_argument("--port", type=int, help="the port on 127.0.0.1 (0: any free one); never moved")
+    app.add_argument("--max-kernels", type=int, help="how many pages may run at once")
+    app.add_argument("--idle-timeout", type=int, help="s idle before a kernel no page uses is shut down")
+    app.add_argument("--cull-interval", type=int, help="how often (s) idle kernels are looked for")
     args = parser.parse_args(argv)
     if args.command == "student":
         from .course import write_student_version
@@ -48,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     elif args.command == "app":
         from .serve import serve_app
 
-        return serve_app(args.port, args.max_kernels, args.idle_timeout, args.cull_interval)
+        given = {"port": args.port, "max_kernels": args.max_kernels, "idle_timeout": args.idle_timeout,
+                 "cull_interval": args.cull_interval}
+        return serve_app(**{name: value for name, value in given.items() if value is not None})
     return 0
 
 

@@ -11,8 +11,9 @@ jupyter_server extension (:class:`AppServer`), so the server's own protections a
 - **idle kernels culled**: a kernel that no page is connected to is shut down after
   :data:`IDLE_TIMEOUT_S` of inactivity (a curl GET, a page closed without Voilà's unload call);
 - **at most** :data:`MAX_KERNELS` **kernels** (:class:`CappedKernelManager`): each page holds a kernel
-  of about 150 MB at 1280x720 (its sim, renderer buffers and meshcat server), so 6 are about
-  0.9 GB, what a course laptop spares next to its browser; the next page gets a clear 503 page;
+  of about 200 MB at 1280x720 (its sim, renderer buffers and meshcat server: 196 MB PSS measured by
+  ``make bench``), so 6 are about 1.1 GB, what a course laptop spares next to its browser, and more
+  than one student's tabs need; the next page gets a clear 503 page;
 - **the query checked first** (:class:`AppPageHandler`): a bad ``?resolution=`` gets the app's
   message (400) before any kernel starts;
 - **the port**: taken, the server fails with a message; it never moves to another one;
@@ -45,7 +46,7 @@ from .errors import InputError
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8866
-#: How many kernels (open pages) may run at once: about 150 MB each at 1280x720.
+#: How many kernels (open pages) may run at once: about 200 MB each at 1280x720.
 MAX_KERNELS = 6
 #: A kernel no page is connected to is shut down after this long idle, s; checked every CULL_INTERVAL_S.
 IDLE_TIMEOUT_S = 600
@@ -104,7 +105,7 @@ def limit_html(limit: int, idle_timeout: int) -> str:
     """The message of the page refused a kernel."""
     return ('<div class="rcm-server-full"><p style="color:#c00"><b>The app is full:</b> '
             f"{limit} pages of it are open already, the most this server runs at once "
-            "(each holds a Python kernel of about 150 MB).</p>"
+            "(each holds a Python kernel of about 200 MB).</p>"
             "<p>Close a tab of the app you no longer use and reload this page. A kernel no page is connected "
             f"to is shut down after {idle_timeout / 60:g} min idle.</p></div>")
 
@@ -145,6 +146,7 @@ class AppPageHandler(TornadoVoilaHandler):
 
 
 def _jupyter_server_extension_points():
+    """This module is a jupyter_server extension (``jpserver_extensions``), loaded by :class:`AppServer`."""
     return [{"module": "rcm_edu.serve"}]
 
 
@@ -224,10 +226,11 @@ def server_arguments(port: int, max_kernels: int, idle_timeout: int, cull_interv
 def serve_app(port: int = DEFAULT_PORT, max_kernels: int = MAX_KERNELS, idle_timeout: int = IDLE_TIMEOUT_S,
               cull_interval: int = CULL_INTERVAL_S) -> int:
     """Serve the app until interrupted; returns the exit status (2: bad argument or the port taken)."""
-    for value, name, low in ((port, "port", 0), (max_kernels, "max_kernels", 1), (idle_timeout, "idle_timeout", 1),
-                             (cull_interval, "cull_interval", 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low or (name == "port" and value > 65535):
-            print(f"rcm_edu app: {name} must be an integer >= {low}, got {value!r}", file=sys.stderr)
+    bounds = ((port, "port", 0, 65535), (max_kernels, "max_kernels", 1, 1000), (idle_timeout, "idle_timeout", 1, 10**6),
+              (cull_interval, "cull_interval", 1, 10**6))
+    for value, name, low, high in bounds:
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            print(f"rcm_edu app: {name} must be an integer in [{low}, {high}], got {value!r}", file=sys.stderr)
             return 2
     try:
         check_port_free(port)

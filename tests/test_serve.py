@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,7 +55,8 @@ def request(url: str, method: str = "GET", headers: dict | None = None, timeout:
         with urllib.request.urlopen(req, timeout=timeout) as answer:
             return answer.status, answer.read().decode()
     except urllib.error.HTTPError as exc:
-        return exc.code, exc.read().decode()
+        with exc:
+            return exc.code, exc.read().decode()
 
 
 @contextlib.contextmanager
@@ -139,6 +141,15 @@ def test_a_taken_port_fails_loudly_and_nothing_serves_elsewhere(taken_port, tmp_
     assert "rcm_edu app: open" not in done.stdout  # it did not start on another port
 
 
+@pytest.mark.parametrize("option", [("--port", "-1"), ("--port", "70000"), ("--max-kernels", "0"),
+                                    ("--idle-timeout", "0")])
+def test_bad_server_options_are_refused_before_anything_starts(option, tmp_path):
+    done = subprocess.run([sys.executable, "-m", "rcm_edu", "app", *option], cwd=tmp_path,
+                          env={**os.environ, "HOME": str(tmp_path)}, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "must be an integer in" in done.stderr
+    assert "rcm_edu app: open" not in done.stdout
+
+
 # --- slow: a real server --------------------------------------------------------------------------
 
 
@@ -209,6 +220,37 @@ def test_the_kernel_past_the_cap_gets_a_clear_page(server):
         stop_kernels(server)
     assert start_kernel(server)  # room again
     stop_kernels(server)
+
+
+@pytest.mark.slow
+def test_of_three_pages_asked_at_once_the_cap_serves_two_and_refuses_one_clearly(server):
+    from concurrent.futures import ThreadPoolExecutor
+
+    try:
+        with ThreadPoolExecutor(3) as pool:
+            answers = list(pool.map(lambda _: request(server.url("/app", "resolution=640x360&viewer=off")), range(3)))
+        codes = sorted(code for code, _ in answers)
+        assert codes == [200, 200, 503], codes
+        refused = next(body for code, body in answers if code == 503)
+        assert 'class="rcm-server-full"' in refused
+    finally:
+        stop_kernels(server)
+
+
+@pytest.mark.slow
+def test_the_root_redirects_to_the_app(server):
+    request_ = urllib.request.Request(server.url("/", token=False))
+    opener = urllib.request.build_opener(NoRedirect)
+    with pytest.raises(urllib.error.HTTPError) as caught:
+        opener.open(request_, timeout=30)
+    with caught.value as answer:
+        assert answer.code in (301, 302)
+        assert urllib.parse.urlsplit(answer.headers["Location"]).path == "/app"
+
+
+class NoRedirect(urllib.request.HTTPRedirectHandler):
+    def redirect_request(self, *args, **kwargs):
+        return None
 
 
 @pytest.mark.slow

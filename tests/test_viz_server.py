@@ -36,7 +36,8 @@ def status_line(url: str, headers: dict[str, str], websocket: bool = False) -> s
     lines += [f"{k}: {v}" for k, v in fields.items()]
     with socket.create_connection(("127.0.0.1", parts.port), timeout=10) as s:
         s.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
-        return s.makefile("rb").readline().decode().strip()
+        with s.makefile("rb") as answer:
+            return answer.readline().decode().strip()
 
 
 def status(url, headers=None, websocket=False) -> int:
