@@ -74,7 +74,7 @@ LINE_MARGIN = 3e-3
 RESOLUTIONS = {"1280×720": (1280, 720), "640×360": (640, 360)}
 #: The largest camera the app may offer, (width, height) in pixels (a page's kernel holds about 200 MB at 1280x720).
 MAX_APP_RESOLUTION = (1920, 1080)
-#: How many results :attr:`ClickApp.results` keeps (the newest; about 0.3 MB each, the joint logs).
+#: How many results :attr:`ClickApp.results` keeps (the newest; 0.2 to 0.3 MB each, mostly joint logs: 15 MB at most).
 RESULTS_KEPT = 50
 #: The playback speeds offered: simulated seconds per wall second (inf: as fast as the machine goes).
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "fastest": math.inf}

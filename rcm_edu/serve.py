@@ -232,6 +232,9 @@ def serve_app(port: int = DEFAULT_PORT, max_kernels: int = MAX_KERNELS, idle_tim
         if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
             print(f"rcm_edu app: {name} must be an integer in [{low}, {high}], got {value!r}", file=sys.stderr)
             return 2
+    if not (APPS_DIR / APP_NOTEBOOK).is_file():
+        print(f"rcm_edu app: {APPS_DIR / APP_NOTEBOOK} is missing: run from a clone of the course", file=sys.stderr)
+        return 2
     try:
         check_port_free(port)
     except PortTakenError as exc:

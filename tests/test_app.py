@@ -397,10 +397,13 @@ def test_demo_command_prints_the_table_and_writes_the_marked_view(tmp_path, caps
     assert main(["demo", "--out", str(out), "--resolution", "640by360"]) == 2
 
 
-@pytest.mark.parametrize("query, says", [("resolution=abc", "?resolution=abc: expected WIDTHxHEIGHT"),
-                                         ("resolution=640x360x2", "?resolution=640x360x2: expected WIDTHxHEIGHT"),
-                                         ("resolution=0x360", "CameraSpec size must be positive"),
-                                         ("seed=three", "?seed=three: expected an integer")])
+@pytest.mark.parametrize("query, says", [("resolution=abc", "?resolution=abc is not a size the app offers"),
+                                         ("resolution=640x360x2", "?resolution=640x360x2 is not a size"),
+                                         ("resolution=0x360", "?resolution=0x360 is not a size"),
+                                         ("resolution=70000x10", "?resolution=70000x10 is not a size"),
+                                         ("resolution=99999999999999999999x1", "?resolution=99999999999999999999x1 is"),
+                                         ("resolution=640x360&resolution=1280x720", "?resolution= is given twice"),
+                                         ("seed=three", "?seed=three is not a scene seed")])
 def test_the_voila_app_shows_a_message_not_a_traceback_for_a_bad_query(monkeypatch, query, says):
     import nbformat
 
@@ -408,6 +411,6 @@ def test_the_voila_app_shows_a_message_not_a_traceback_for_a_bad_query(monkeypat
     monkeypatch.setenv("QUERY_STRING", query)
     namespace = {}
     exec(compile(source, str(APP_NOTEBOOK), "exec"), namespace)  # the app's cell, as Voila runs it
-    page = namespace["page"]
-    assert "The app did not start" in page.value and html.escape(says) in page.value
-    assert "app" not in namespace
+    page = namespace["page"]._repr_html_()  # plain HTML: in the page Voila sends, no widget needed
+    assert "The app did not start" in page and html.escape(says) in page
+    assert "app" not in namespace  # refused before the app (and its camera) exists
