@@ -19,6 +19,8 @@ from test_serve import app_server
 from rcm_edu import CameraSpec, RCMSim
 from rcm_edu.app import centre_pixel
 
+pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
+
 SIZE = (640, 360)
 
 

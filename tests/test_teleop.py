@@ -8,11 +8,15 @@ and camera link frames (the URDF, not the Jacobian), the pinhole projection of
 
 import asyncio
 import math
+import selectors
 import time
+import types
 
 import numpy as np
+import pybullet
 import pytest
 from ipywidgets.widgets.widget_controller import Axis, Button
+from oracles import arc_about_the_z_axis
 
 import rcm_edu
 from rcm_edu import teleop as tp
@@ -532,3 +536,205 @@ def test_attached_to_an_app_every_entry_point_drives_the_apps_current_sim():
         app.new_targets()
         teleop.plan_home()  # plan_home from the current world, not the closed one
         assert teleop.sim is app.sim
+
+
+def pybullet_q(sim):
+    """The joint values exactly as PyBullet reports them (``sim.q`` reads a joint just past a limit as at it)."""
+    states = pybullet.getJointStates(sim.robot_id, sim.joint_indices, physicsClientId=sim.client)
+    return np.array([s[0] for s in states])
+
+
+def jog_into_the_vertical_needle(teleop):
+    """Yaw while tilting down until the position servo leaves theta2 past its lower limit; by how much (rad)."""
+    sim = teleop.sim
+    sim.reset([-2.4, -1.4, 0.1348])
+    lowest = sim.params.theta2_limits[0]
+    for _ in range(40):
+        teleop.command_joints([0.2, -0.25, 0.0], 0.05)
+        past = lowest - pybullet_q(sim)[1]
+        if past > 1e-7:
+            return past
+    pytest.fail("the jog never took theta2 past its limit: nothing to test")
+
+
+def click_the_table(app):
+    """Click the table pixel nearest the image centre."""
+    frame = app.frame
+    rows, cols = np.nonzero(frame.seg == app.sim.table_id)
+    nearest = np.argmin(np.hypot(cols - frame.camera.width / 2, rows - frame.camera.height / 2))
+    return app.click(cols[nearest], rows[nearest])
+
+
+ACTIONS_AFTER_THE_JOG = {
+    "click the table": lambda app, teleop: click_the_table(app),
+    "app home": lambda app, teleop: app.home(),
+    "new targets, then home": lambda app, teleop: (app.new_targets(), app.home())[1],
+    "teleop home": lambda app, teleop: teleop.home(),
+    "view and move_tip_to": lambda app, teleop: (app.refresh(), app.sim.move_tip_to([-0.1, 0.0, 0.1]))[1],
+}
+
+
+@pytest.mark.parametrize("action", ACTIONS_AFTER_THE_JOG)
+def test_a_jog_that_stops_theta2_just_past_its_limit_leaves_every_motion_available(action):
+    """Issue 13: PyBullet's servo left theta2 1.16 microradians past -90 deg, and every later click and home was
+    refused; motions start from the measured pose clamped into the limits (within ``sim.LIMIT_TOLERANCE``)."""
+    from rcm_edu.app import ClickApp
+    from rcm_edu.sim import LIMIT_TOLERANCE
+
+    with ClickApp(viewer=False, camera=CameraSpec(320, 180), speed=math.inf, live=False) as app:
+        teleop = tp.attach(app)
+        past = jog_into_the_vertical_needle(teleop)
+        assert past <= LIMIT_TOLERANCE / 10  # what the servo leaves: microradians
+        assert app.sim.q[1] == app.sim.params.theta2_limits[0]  # read as at the limit, not past it
+        result = ACTIONS_AFTER_THE_JOG[action](app, teleop)
+        if hasattr(result, "ok"):
+            assert result.ok, result.message
+        assert np.linalg.norm(app.sim.q - [-2.4, -np.pi / 2, 0.1348]) > 0.01  # it moved away
+        teleop.close()
+
+
+class VirtualClockLoop(asyncio.SelectorEventLoop):
+    """An asyncio loop on a virtual wall clock (:attr:`now`, s): waiting for a timer takes no real time, and
+    code that should take wall time (a slow render) advances :attr:`now` itself."""
+
+    def __init__(self):
+        self.now = 0.0
+        loop = self
+
+        class Selector(selectors.DefaultSelector):
+            def select(self, timeout=None):
+                if timeout is None:
+                    raise RuntimeError("the scenario waits for nothing scheduled: it would never end")
+                loop.now += max(timeout, 0.0)  # idle until the next timer: jump to it
+                return super().select(0)
+
+        super().__init__(Selector())
+
+    def time(self) -> float:
+        return self.now
+
+
+def button(teleop, label):
+    return next(b for b in teleop.buttons.children if b.description == label)
+
+
+@pytest.mark.parametrize("step_wall_time", [0.0, 0.5])
+def test_clicks_on_a_button_add_up_to_their_documented_distance_however_long_a_step_takes(sim, step_wall_time):
+    """Four clicks on "→", 0.2 s apart, each while the one before still jogs: 4 x NUDGE_TIME at 20 mm/s = 20 mm
+    of tip path (PyBullet's tip link), whether a step takes no wall time or 0.5 s (a render on a busy machine)."""
+    teleop = rcm_edu.Teleop(sim, preview=None)
+    loop = VirtualClockLoop()
+    tips = [sim.tip_position()]
+
+    def slow_views(t):  # a listener that takes wall time, as the app's render does
+        loop.now += step_wall_time
+        tips.append(sim.tip_position())
+
+    teleop.on_motion(slow_views)
+
+    async def scenario():
+        for _ in range(4):
+            button(teleop, "\u2192").click()
+            await asyncio.sleep(0.2)
+        while teleop.moving:
+            await asyncio.sleep(0.05)
+
+    try:
+        loop.run_until_complete(asyncio.wait_for(scenario(), timeout=60.0))  # virtual seconds
+    finally:
+        loop.close()
+        teleop.close()
+    tol = rcm_edu.control.SPEC.tolerance
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(4 * tp.NUDGE_TIME * teleop.speed, abs=tol)
+    # Image right at home is -theta1: the tip ran along the horizontal circle about the z axis, that far.
+    arc, off_radius, off_height = arc_about_the_z_axis(tips[0], tips[-1])
+    assert arc == pytest.approx(path, abs=tol) and max(abs(off_radius), abs(off_height)) < tol
+    assert tips[-1][1] > tips[0][1]
+
+
+def test_button_jogging_waits_at_most_its_queue_limit_and_says_when_a_click_is_ignored(sim, teleop):
+    clicks = int(round(tp.NUDGE_QUEUE_LIMIT / tp.NUDGE_TIME))
+    for _ in range(clicks + 2):  # no event loop runs here: the clicks wait for step()
+        button(teleop, "\u2192").click()
+    assert teleop.note.startswith(f"click ignored: {tp.NUDGE_QUEUE_LIMIT:.2f} s of button jogging still to go")
+    tips = [sim.tip_position()]
+    while teleop.step():
+        tips.append(sim.tip_position())
+    tips.append(sim.tip_position())
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(tp.NUDGE_QUEUE_LIMIT * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
+
+
+class SlowApp(StandInApp):
+    """A stand-in app whose camera render takes ``render_time`` s of the virtual wall clock of ``loop``, as a
+    1280x720 frame does on a busy 2-core machine."""
+
+    def __init__(self, sim, loop, render_time):
+        super().__init__(sim)
+        self.loop, self.render_time = loop, render_time
+
+    def refresh(self):
+        super().refresh()
+        self.loop.now += self.render_time
+
+
+def test_a_key_held_inside_a_slow_app_jogs_about_as_long_as_it_is_held(sim, monkeypatch):
+    """Holding "→" for 1.5 s moved the tip 3 mm in the app (every step re-rendered its camera); the renders now
+    leave time for the loop to catch up, so the tip moves ``speed x 1.5 s`` less at most one render's time.
+    Every clock the teleop reads is the virtual one."""
+    loop = VirtualClockLoop()
+    monkeypatch.setattr(tp, "time", types.SimpleNamespace(monotonic=loop.time, perf_counter=loop.time))
+    app = SlowApp(sim, loop, render_time=0.5)
+    teleop = tp.attach(app)
+    hold, repeat = 1.5, 0.03  # the browser's auto-repeat sends a keydown every 30 ms
+    start = sim.tip_position()
+
+    async def scenario():
+        for k in range(int(hold / repeat)):
+            loop.call_at(k * repeat, teleop._on_key, {"type": "keydown", "key": "ArrowRight"})
+        loop.call_at(hold, teleop._on_key, {"type": "keyup", "key": "ArrowRight"})
+        await asyncio.sleep(hold + 0.1)
+        while teleop.moving:
+            await asyncio.sleep(0.05)
+
+    try:
+        loop.run_until_complete(asyncio.wait_for(scenario(), timeout=60.0))  # virtual seconds
+    finally:
+        loop.close()
+        teleop.close()
+    tol = rcm_edu.control.SPEC.tolerance
+    arc, off_radius, off_height = arc_about_the_z_axis(start, sim.tip_position())  # at home: right is a yaw
+    assert max(abs(off_radius), abs(off_height)) < tol
+    shortest, longest = teleop.speed * (hold - app.render_time - teleop.tick), teleop.speed * (hold + teleop.tick)
+    assert shortest - tol <= arc <= longest + tol, arc
+    assert len(app.frames) >= 2  # the image followed the jog
+
+
+def test_after_a_click_in_the_app_a_button_or_a_key_pressed_anew_jogs_at_once(sim):
+    """A click's motion pauses the teleop and inputs held through it wait for a release; new input does not:
+    a button click jogs its NUDGE_TIME (it moved nothing before), a key pressed anew moves the tip."""
+    app = StandInApp(sim)
+    teleop = tp.attach(app)
+    teleop._on_key({"type": "keydown", "key": "ArrowLeft"})  # held through the click's motion
+    app.busy = True
+    assert teleop.step() is False and "jogging paused" in teleop.note
+    app.busy = False
+    teleop._on_key({"type": "keydown", "key": "ArrowLeft", "repeat": True})
+    assert teleop.step() is False  # its auto-repeat does not resume the jog
+    teleop._on_key({"type": "keyup", "key": "ArrowLeft"})
+    tips = [sim.tip_position()]
+    button(teleop, "\u2192").click()
+    while teleop.step():
+        tips.append(sim.tip_position())
+    tips.append(sim.tip_position())
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(tp.NUDGE_TIME * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
+    app.busy = True
+    teleop.step()
+    app.busy = False
+    before = sim.tip_position()
+    teleop._on_key({"type": "keydown", "key": "ArrowRight"})  # a new press
+    assert teleop.step() is True
+    assert np.linalg.norm(sim.tip_position() - before) > 0.5 * teleop.tick * teleop.speed
+    teleop.close()
