@@ -133,21 +133,24 @@ def test_check_port_free_refuses_a_port_in_use(taken_port):
         check_port_free(taken_port)
 
 
-def test_a_taken_port_fails_loudly_and_nothing_serves_elsewhere(taken_port, tmp_path):
-    done = subprocess.run([sys.executable, "-m", "rcm_edu", "app", "--port", str(taken_port)], cwd=tmp_path,
-                          env={**os.environ, "HOME": str(tmp_path)}, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2
-    assert f"port {taken_port} on 127.0.0.1 is in use" in done.stderr and "APP_PORT=" in done.stderr
-    assert "rcm_edu app: open" not in done.stdout  # it did not start on another port
+def test_a_taken_port_fails_loudly_before_anything_starts(taken_port, capsys):
+    from rcm_edu.cli import main
+
+    assert main(["app", "--port", str(taken_port)]) == 2  # returns: no server ran, on this port or another
+    out = capsys.readouterr()
+    assert f"port {taken_port} on 127.0.0.1 is in use" in out.err and "APP_PORT=" in out.err
+    assert "rcm_edu app: open" not in out.out
 
 
 @pytest.mark.parametrize("option", [("--port", "-1"), ("--port", "70000"), ("--max-kernels", "0"),
                                     ("--idle-timeout", "0")])
-def test_bad_server_options_are_refused_before_anything_starts(option, tmp_path):
-    done = subprocess.run([sys.executable, "-m", "rcm_edu", "app", *option], cwd=tmp_path,
-                          env={**os.environ, "HOME": str(tmp_path)}, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and "must be an integer in" in done.stderr
-    assert "rcm_edu app: open" not in done.stdout
+def test_bad_server_options_are_refused_before_anything_starts(option, capsys):
+    from rcm_edu.cli import main
+
+    assert main(["app", *option]) == 2
+    out = capsys.readouterr()
+    assert f"{option[0][2:].replace('-', '_')} must be an integer in" in out.err
+    assert "rcm_edu app: open" not in out.out
 
 
 # --- slow: a real server --------------------------------------------------------------------------
