@@ -224,7 +224,8 @@ def bad_query_html(message: str) -> str:
 
 
 def _shown(text: str, limit: int = 40) -> str:
-    """``text`` cut to ``limit`` characters for a message."""
+    """``text`` for a message: unprintable characters as ``?``, cut to ``limit`` characters."""
+    text = "".join(ch if ch.isprintable() else "?" for ch in text)
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 

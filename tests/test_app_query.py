@@ -47,6 +47,8 @@ BAD_QUERIES = [
     "template=lab",
     "a=1&b=2&c=3&d=4&e=5&f=6&g=7&h=8&i=9",
     "resolution=" + "1" * 600 + "x1",
+    "resolution=640x360%00",
+    "resolution=%FF%FE",
 ]
 
 
@@ -112,3 +114,9 @@ def test_the_click_history_is_bounded_and_the_count_goes_on():
         kept = [int(re.search(r"pixel \((-?\d+)", r.message).group(1)) for r in app.results]
         assert kept == [-1 - i for i in range(n - RESULTS_KEPT, n)]
         assert f">{n}<" in app.status.value  # the status counts every click
+
+
+def test_unprintable_characters_are_not_echoed():
+    with pytest.raises(InputError) as caught:
+        parse_query("resolution=64%00%1b[31m0x360")
+    assert "\x00" not in str(caught.value) and "\x1b" not in str(caught.value)
