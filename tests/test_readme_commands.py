@@ -111,7 +111,7 @@ def started(command: str, cwd: Path, home: Path, pattern: str):
 
 
 def test_every_command_of_the_readme_is_run_here():
-    tested = {"make lab", "make lab-student", "make demo", "make student"}
+    tested = {"make lab", "make lab-student", "make demo", "make student", "make app"}
     untested = readme_commands() - tested - RUN_ELSEWHERE
     assert not untested, f"README commands with no test in {Path(__file__).name}: {sorted(untested)}"
     assert {"make lab", "make lab-student", "make test"} <= readme_commands()
@@ -135,6 +135,24 @@ def test_make_lab_serves_the_course_on_loopback_with_a_token_and_opens_its_folde
         status, _, _ = get(f"{base}/api/contents/{folder}?token={token}", {"Host": f"evil.example:{port}"})
         assert status == 403, "a foreign Host header was answered"
     assert (checkout / "student" / "01_fk.ipynb").exists() == (target == "lab-student")
+
+
+def test_make_app_serves_the_app_with_a_token_on_the_port_asked_and_a_second_one_fails_loudly(checkout, tmp_path):
+    port = free_port()
+    url = r"rcm_edu app: open http://127\.0\.0\.1:(\d+)/app\?token=(\w+)"
+    with started(f"make app APP_PORT={port}", checkout, tmp_path, url) as match:
+        served, token = int(match[1]), match[2]
+        assert served == port, f"asked for port {port}, the app serves {served} (the port was taken meanwhile?)"
+        base = f"http://127.0.0.1:{port}"
+        status, _, body = get(f"{base}/app?token={token}&resolution=999999x999999")
+        assert status == 400 and 'class="rcm-bad-query"' in body
+        assert get(f"{base}/app?resolution=640x360")[0] == 403, "answered without the token"
+        status, _, _ = get(f"{base}/api/kernels?token={token}", {"Host": f"evil.example:{port}"})
+        assert status == 403, "a foreign Host header was answered"
+        second = subprocess.run(["bash", "-c", f"make app APP_PORT={port}"], cwd=checkout,
+                                env=fresh_shell_env(tmp_path), capture_output=True, text=True, timeout=120)
+        assert second.returncode != 0 and f"port {port} on 127.0.0.1 is in use" in second.stderr
+        assert "rcm_edu app: open" not in second.stdout
 
 
 @pytest.mark.usefixtures("no_student_copy")
