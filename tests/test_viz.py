@@ -331,7 +331,7 @@ def test_set_targets_replaces_the_drawn_targets(viewer):
 
 
 BAD_POSES = [
-    ([0.0, -0.5, 0.6], JointLimitError, r"d = 0\.6000 m is outside \[0\.0500, 0\.4500\] m by 0\.1500 m"),
+    ([0.0, -0.5, 0.6], JointLimitError, r"d = 0\.6000 m is outside \[0\.0500, 0\.4500\] m by 0\.15 m"),
     ([0.0, 0.2, 0.2], JointLimitError, "theta2"),
     ([np.nan, -0.5, 0.2], InputError, "finite"),
     ([[0.0, -0.5, 0.2]] * 2, InputError, r"shape \(3,\)"),
