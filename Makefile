@@ -1,5 +1,5 @@
-# Two commands do all the set-up: `make lab` opens the course, `make test` passes every test.
-# Both create .venv (Python 3.11, for pybullet's wheel) and install the pinned stack if needed.
+# `make lab` opens the course, `make lab-student` your own copy of it, `make test` passes every everyday test.
+# Each creates .venv (Python 3.11, for pybullet's wheel) and installs the pinned stack if needed.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
@@ -7,8 +7,12 @@ STAMP := $(VENV)/.installed
 # The course's JupyterLab defaults (no "official Jupyter news?" pop-up, no update check), installed
 # into the environment's own settings, so the user's home is not touched.
 LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings/overrides.d/rcm_edu.json
+# JupyterLab's first port; it moves up when the port is taken and prints the URL it serves.
+PORT ?= 8888
+AS_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root)
+LAB := $(BIN)/jupyter lab --ip=127.0.0.1 --port=$(PORT) --ServerApp.root_dir=. $(AS_ROOT)
 
-.PHONY: install lab test bench app demo generate student clean
+.PHONY: install lab lab-student test test-slow test-numerics bench app demo generate student clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(v != "3.11" and \
@@ -23,19 +27,37 @@ $(LAB_SETTINGS): jupyter/lab-overrides.json | $(STAMP)
 
 install: $(STAMP) $(LAB_SETTINGS)
 
+# The browser opens where there is one; elsewhere copy the printed http://127.0.0.1:... URL into a browser.
 lab: $(STAMP) $(LAB_SETTINGS)
-	$(BIN)/jupyter lab --no-browser --ip=127.0.0.1 --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
+	$(LAB) --LabApp.default_url=/lab/tree/notebooks
 
-test: $(STAMP) $(LAB_SETTINGS)
+# The student's own copy: student/ (answers removed) is written if missing, never overwritten.
+lab-student: student $(LAB_SETTINGS)
+	$(LAB) --LabApp.default_url=/lab/tree/student
+
+# Everyday tests (under 5 minutes on 2 cores): lint, unit and property tests, doctests, nbval on every notebook.
+test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not slow"
+
+# What is slow: real browsers against JupyterLab and Voila, real servers probed over loopback.
+test-slow: $(STAMP) $(LAB_SETTINGS)
+	$(BIN)/python -m pytest -m slow
+
+# The notebooks again under nbval, on other numeric code paths (numpy without its AVX2/AVX-512 loops, a lower
+# OpenBLAS kernel; see conftest.py): a stored output that holds only on this CPU fails here, not on a student's.
+test-numerics: $(STAMP)
+	$(BIN)/python -m pytest notebooks --other-code-paths
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
 
-# The click-to-target app alone in the browser (Voila, 127.0.0.1:8866; ?resolution=640x360 for a lighter camera).
+# The click-to-target app alone in the browser: Voila in a Jupyter server on 127.0.0.1:$(APP_PORT) with a token
+# (it prints the URL to open; add &resolution=640x360 for a lighter camera). At most 6 pages at once; a kernel no
+# page uses is shut down after 10 min idle; a taken port is an error, never a move to another port.
+APP_PORT ?= 8866
 app: $(STAMP)
-	$(BIN)/voila --no-browser --Voila.ip=127.0.0.1 --Voila.port=8866 apps/click_app.ipynb
+	$(BIN)/python -m rcm_edu app --port $(APP_PORT)
 
 demo: $(STAMP)
 	$(BIN)/python -m rcm_edu demo --out click_demo.png

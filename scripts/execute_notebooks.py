@@ -16,8 +16,8 @@ compares). Then what is volatile or machine-bound is removed before the notebook
   stored, the frame is blank forever (the picture above the cell shows the view instead).
 
 A cell whose widget or live frame was removed must carry the line ``# NBVAL_IGNORE_OUTPUT``
-(alone on its line, as nbval reads it) and a comment saying why, since its stored output is
-then empty.
+(alone on its line, as nbval reads it) and the reason on the next line, since its stored output
+is then empty.
 
 Consecutive prints to one stream are merged into one output. Execution counts come out
 1, 2, 3, ... since every cell runs once, in order.
@@ -103,7 +103,7 @@ def strip_volatile(notebook: nbformat.NotebookNode) -> list[str]:
         kept = [output for output in cell.outputs if not (shows_a_widget(output) or frames_a_live_server(output))]
         if len(kept) != len(cell.outputs) and not ignores_output(cell.source):
             problems.append(f"cell {index} displays a widget or a live frame but has no '# {IGNORE_MARKER}' "
-                            "line (alone on its line) with a comment saying why")
+                            "line (alone on its line, the reason on the next)")
         cell.outputs = coalesce_streams(kept)
     return problems
 
