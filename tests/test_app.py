@@ -384,7 +384,7 @@ STATUS_FIELDS = ("state", "image", "clicks", "pixel", "body", "depth", "p_cam", 
 
 def test_the_status_panel_shows_every_field_and_label_before_the_first_click(small_app):
     app = small_app
-    assert app.results == []
+    assert len(app.results) == 0
     for name in STATUS_FIELDS:
         status_field(app, name)  # raises when the field is missing
     for label in ("clicked pixel (u, v)", "world point", "tip (PyBullet)", "tip error"):
