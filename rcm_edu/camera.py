@@ -23,7 +23,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .params import CameraSpec, as_poses, as_vectors, check_clip_planes, check_finite, check_image_size
+from .params import CameraSpec
+from .validation import (
+    as_poses,
+    as_vectors,
+    check_clip_planes,
+    check_finite,
+    check_image_size,
+    instance,
+    real,
+    real_array,
+)
 
 #: ``OpenGL_optical R``: the rotation between the optical frame (x right, y down, z forward)
 #: and the OpenGL camera frame (x right, y up, looking down -z). It is its own inverse.
@@ -44,8 +54,9 @@ def focal_length_px(size_px: float, fov_deg: float) -> float:
     >>> round(focal_length_px(320, 60.0), 1), round(focal_length_px(1280, 60.0), 1)
     (277.1, 1108.5)
     """
-    if not 0 < fov_deg < 180:
-        raise InputError(f"fov_deg must lie in (0, 180) degrees, got {fov_deg!r}")
+    size_px = real(size_px, "size_px", "focal_length_px", low=0.0, low_open=True, unit="px")
+    fov_deg = real(fov_deg, "fov_deg", "focal_length_px", low=0.0, high=180.0, low_open=True, high_open=True,
+                   unit="deg")
     return (size_px / 2) / math.tan(math.radians(fov_deg) / 2)
 
 
@@ -85,12 +96,11 @@ class PinholeCamera:
     def __post_init__(self):
         check_image_size(self.width, self.height, "PinholeCamera")
         for name in ("fx", "fy"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
+            value = real(getattr(self, name), name, "PinholeCamera")
+            if not value > 0:
                 raise InputError(f"PinholeCamera.{name} must be a finite focal length > 0 px, got {value!r}")
         for name in ("cx", "cy"):
-            if not math.isfinite(getattr(self, name)):
-                raise InputError(f"PinholeCamera.{name} must be finite, got {getattr(self, name)!r}")
+            real(getattr(self, name), name, "PinholeCamera", unit="px")
         check_clip_planes(self.near, self.far, "PinholeCamera")
 
     # --- construction -------------------------------------------------------------------
@@ -105,13 +115,14 @@ class PinholeCamera:
         >>> round(PinholeCamera.from_fov(320, 240, 45.0).fx, 2)
         289.71
         """
+        width, height = check_image_size(width, height, "PinholeCamera.from_fov")
         f = focal_length_px(height, fov_y_deg)
-        return cls(int(width), int(height), f, f, (width - 1) / 2, (height - 1) / 2, near, far)
+        return cls(width, height, f, f, (width - 1) / 2, (height - 1) / 2, near, far)
 
     @classmethod
     def from_spec(cls, spec: CameraSpec | None = None):
         """The symmetric camera that :class:`~rcm_edu.params.CameraSpec` asks for (horizontal FOV)."""
-        spec = spec or CameraSpec()
+        spec = CameraSpec() if spec is None else instance(spec, CameraSpec, "spec", "PinholeCamera.from_spec")
         f = focal_length_px(spec.width, spec.fov_x_deg)
         return cls(spec.width, spec.height, f, f, (spec.width - 1) / 2, (spec.height - 1) / 2, spec.near, spec.far)
 
@@ -132,6 +143,7 @@ class PinholeCamera:
         >>> cam.cx, cam.cy, round(cam.near, 6), round(cam.far, 3)
         (640.0, 359.0, 0.01, 2.0)
         """
+        width, height = check_image_size(width, height, "PinholeCamera.from_projection_matrix")
         P = check_finite(projection, "projection")
         if P.size != 16:
             raise InputError(f"projection must hold 16 floats (a 4x4 matrix), got {P.size}")
@@ -144,7 +156,7 @@ class PinholeCamera:
             )
         near, far = P[2, 3] / (P[2, 2] - 1), P[2, 3] / (P[2, 2] + 1)
         return cls(
-            int(width), int(height), float(P[0, 0] * width / 2), float(P[1, 1] * height / 2),
+            width, height, float(P[0, 0] * width / 2), float(P[1, 1] * height / 2),
             float((width / 2) * (1 - P[0, 2])), float((height / 2) * (1 + P[1, 2]) - 1), float(near), float(far),
         )
 
@@ -243,7 +255,7 @@ class PinholeCamera:
 
     def contains(self, u, v) -> np.ndarray:
         """Whether ``(u, v)`` lies on the image: within half a pixel of a pixel centre."""
-        u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+        u, v = real_array(u, "u", "PinholeCamera.contains"), real_array(v, "v", "PinholeCamera.contains")
         return (u >= -0.5) & (u < self.width - 0.5) & (v >= -0.5) & (v < self.height - 0.5)
 
 
@@ -302,6 +314,7 @@ def pixel_to_world(u, v, depth, camera: PinholeCamera, T_world_cam) -> np.ndarra
     >>> pixel_to_world(819.5, 239.5, 0.2, cam, T)
     array([0.2, 0. , 0.5])
     """
+    instance(camera, PinholeCamera, "camera", "pixel_to_world")
     return camera_to_world(camera.pixel_to_camera(u, v, depth), T_world_cam)
 
 
@@ -313,6 +326,7 @@ def world_to_pixel(p_world, camera: PinholeCamera, T_world_cam) -> np.ndarray:
     >>> world_to_pixel([0.2, 0.0, 0.5], cam, T)
     array([819.5, 239.5])
     """
+    instance(camera, PinholeCamera, "camera", "world_to_pixel")
     return camera.camera_to_pixel(world_to_camera(p_world, T_world_cam))
 
 
@@ -327,6 +341,7 @@ def depth_to_points(depth, camera: PinholeCamera, T_world_cam=None) -> np.ndarra
     >>> depth_to_points(np.full((3, 4), 0.5), cam)[0, 0]
     array([-0.375, -0.25 ,  0.5  ])
     """
+    instance(camera, PinholeCamera, "camera", "depth_to_points")
     depth = check_finite(depth, "depth")
     if depth.shape != (camera.height, camera.width):
         raise InputError(f"depth must have the camera's shape ({camera.height}, {camera.width}), got {depth.shape}")

@@ -6,7 +6,12 @@ Every error subclasses :class:`ValueError`, so a caller can catch bad input with
 
 
 class InputError(ValueError):
-    """An argument is NaN or infinite, or has the wrong shape."""
+    """An argument is NaN or infinite, out of its range, or has the wrong shape."""
+
+
+class InputTypeError(InputError, TypeError):
+    """An argument has the wrong type (a string, a bool or a complex where a real number is meant, a float where
+    an integer is, an object of another class): an :class:`InputError` that is also a :class:`TypeError`."""
 
 
 class JointLimitError(ValueError):
@@ -25,5 +30,12 @@ class TrainingDataError(ValueError):
     """A learned model is asked to be evaluated on data it was trained on."""
 
 
-class SimClosedError(ValueError):
+class ClosedError(ValueError, RuntimeError):
+    """An object (a sim, a model, a viewer, an app, a teleop) is used after its ``close()``.
+
+    Also a :class:`RuntimeError`, as a closed viewer's error was before there was one class for all.
+    """
+
+
+class SimClosedError(ClosedError):
     """A simulation is used after its ``close()`` (its PyBullet client id may already serve another world)."""

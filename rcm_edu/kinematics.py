@@ -12,7 +12,8 @@ import numpy as np
 
 from . import _generated
 from .errors import InputError, UnreachableError
-from .params import RCMParams, as_poses, as_vectors
+from .params import RCMParams
+from .validation import as_poses, as_vectors, default
 
 #: Below this horizontal distance from the remote centre's vertical (m) the target counts as
 #: straight below it: the needle is vertical and theta1 is free (it is taken from ``q_ref``).
@@ -21,8 +22,8 @@ SINGULAR_RADIUS = 1e-12
 LIMIT_TOLERANCE = 1e-9
 
 
-def _joints(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    q = as_vectors(q, "q")
+def _joints(q, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = as_vectors(q, "q", where=where)
     return q[..., 0], q[..., 1], q[..., 2]
 
 
@@ -36,8 +37,8 @@ def fk(q, params: RCMParams | None = None) -> np.ndarray:
     >>> fk([0.0, -np.pi / 2, 0.2]).round(6)[:3, 3]
     array([-0. , -0. ,  0.1])
     """
-    params = params or RCMParams()
-    return _generated.fk(*_joints(q), params.l1)
+    params = default(params, RCMParams, "params", "fk")
+    return _generated.fk(*_joints(q, "fk"), params.l1)
 
 
 def tip_position(q, params: RCMParams | None = None) -> np.ndarray:
@@ -46,8 +47,8 @@ def tip_position(q, params: RCMParams | None = None) -> np.ndarray:
     >>> tip_position([np.pi / 2, -np.pi / 3, 0.2]).round(4)
     array([-0.    , -0.1   ,  0.1268])
     """
-    params = params or RCMParams()
-    return _generated.tip(*_joints(q), params.l1)
+    params = default(params, RCMParams, "params", "tip_position")
+    return _generated.tip(*_joints(q, "tip_position"), params.l1)
 
 
 def jacobian(q, params: RCMParams | None = None) -> np.ndarray:
@@ -58,8 +59,8 @@ def jacobian(q, params: RCMParams | None = None) -> np.ndarray:
     >>> bool(np.isclose(np.linalg.det(jacobian([0.3, -0.5, 0.2])), 0.2**2 * np.cos(-0.5)))
     True
     """
-    params = params or RCMParams()
-    return _generated.jacobian(*_joints(q))
+    params = default(params, RCMParams, "params", "jacobian")
+    return _generated.jacobian(*_joints(q, "jacobian"))
 
 
 def camera_pose(q, params: RCMParams | None = None) -> np.ndarray:
@@ -73,8 +74,8 @@ def camera_pose(q, params: RCMParams | None = None) -> np.ndarray:
     ...             - p.b * fk(p.home, p)[:3, 1])
     True
     """
-    params = params or RCMParams()
-    return _generated.camera_pose(*_joints(q), params.l1, params.a, params.b)
+    params = default(params, RCMParams, "params", "camera_pose")
+    return _generated.camera_pose(*_joints(q, "camera_pose"), params.l1, params.a, params.b)
 
 
 def axis_distance_to_remote_centre(T_world_C, params: RCMParams | None = None) -> np.ndarray:
@@ -86,8 +87,8 @@ def axis_distance_to_remote_centre(T_world_C, params: RCMParams | None = None) -
     >>> float(axis_distance_to_remote_centre(fk([1.0, -0.7, 0.3]))) < 1e-15
     True
     """
-    params = params or RCMParams()
-    T = as_poses(T_world_C, "T_world_C")
+    params = default(params, RCMParams, "params", "axis_distance_to_remote_centre")
+    T = as_poses(T_world_C, "T_world_C", where="axis_distance_to_remote_centre")
     origin, axis = T[..., :3, 3], T[..., :3, 2]
     offset = params.remote_centre - origin
     along = np.sum(offset * axis, axis=-1, keepdims=True) * axis
@@ -122,15 +123,15 @@ def ik(p, params: RCMParams | None = None, q_ref=None) -> np.ndarray:
     rcm_edu.errors.UnreachableError: target (0.000, 0.000, 0.800) m is 0.500 m from the remote centre; \
 the needle reaches 0.050 to 0.450 m (0.050 m too far)
     """
-    params = params or RCMParams()
-    p = as_vectors(p, "p")
+    params = default(params, RCMParams, "params", "ik")
+    p = as_vectors(p, "p", where="ik")
     q = _generated.ik(p[..., 0], p[..., 1], p[..., 2], params.l1)
     theta1, theta2, d = q[..., 0], q[..., 1], q[..., 2]
     singular = np.hypot(p[..., 0], p[..., 1]) < SINGULAR_RADIUS
     if q_ref is None:
         ref1 = np.where(singular, 0.0, theta1)
     else:
-        q_ref = as_vectors(q_ref, "q_ref")
+        q_ref = as_vectors(q_ref, "q_ref", where="ik")
         try:
             shape = np.broadcast_shapes(q_ref.shape[:-1], theta1.shape)
         except ValueError:

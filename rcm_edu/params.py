@@ -11,7 +11,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError, JointLimitError
+from .errors import InputError, InputTypeError, JointLimitError
+from .validation import (  # noqa: F401 -- as_vectors etc. predate rcm_edu.validation
+    as_poses,
+    as_vectors,
+    check_clip_planes,
+    check_finite,
+    check_image_size,
+    describe,
+    is_real,
+    real,
+)
 
 JOINT_NAMES = ("theta1", "theta2", "d")
 JOINT_UNITS = ("rad", "rad", "m")
@@ -63,12 +73,10 @@ class RCMParams:
 
     def __post_init__(self):
         for name in ("l1", "a", "b"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise InputError(f"RCMParams.{name} must be a finite length >= 0 m, got {value!r}")
+            real(getattr(self, name), name, "RCMParams", low=0.0, unit="m")
         for name in ("theta1_limits", "theta2_limits", "d_limits"):
-            low, high = getattr(self, name)
-            if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            low, high = _pair(getattr(self, name), name)
+            if not low < high:
                 raise InputError(f"RCMParams.{name} must be finite (low, high) with low < high, got {(low, high)!r}")
         if self.d_limits[0] <= 0:
             raise InputError(f"RCMParams.d_limits[0] must be > 0 m (d = 0 is singular), got {self.d_limits[0]!r}")
@@ -78,7 +86,9 @@ class RCMParams:
                 f"got {self.theta2_limits!r}"
             )
         lengths = self.link_lengths
-        if not (len(lengths) == 2 and all(math.isfinite(x) and x > 0 for x in lengths)):
+        if isinstance(lengths, (str, bytes)) or not hasattr(lengths, "__len__"):
+            raise InputTypeError(f"RCMParams: link_lengths must be a pair of lengths (m), got {describe(lengths)}")
+        if not (len(lengths) == 2 and all(is_real(x) and math.isfinite(x) and x > 0 for x in lengths)):
             raise InputError(f"RCMParams.link_lengths must be two finite lengths > 0 m, got {lengths!r}")
         try:
             self.check_q(self.home, name="home")
@@ -107,6 +117,7 @@ class RCMParams:
         ...
         rcm_edu.errors.JointLimitError: d = 0.6000 m is outside [0.0500, 0.4500] m by 0.1500 m
         """
+        tol = real(tol, "tol", "RCMParams.check_q", low=0.0)
         q = as_vectors(q, name)
         limits = self.limits
         below = limits[:, 0] - q
@@ -128,57 +139,11 @@ class RCMParams:
         return q
 
 
-def as_vectors(x, name: str, size: int = 3) -> np.ndarray:
-    """Return ``x`` as a finite float array of shape (..., size), or raise :class:`InputError`.
-
-    >>> as_vectors([1, 2, float("nan")], "p")
-    Traceback (most recent call last):
-    ...
-    rcm_edu.errors.InputError: p must be finite; p[2] is nan
-    """
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be an array of numbers with shape (..., {size}); {exc}") from None
-    if arr.ndim == 0 or arr.shape[-1] != size:
-        raise InputError(f"{name} must have shape (..., {size}), got shape {arr.shape}")
-    return check_finite(arr, name)
-
-
-def as_poses(T, name: str) -> np.ndarray:
-    """Return ``T`` as a finite float array of homogeneous transforms (..., 4, 4), or raise :class:`InputError`.
-
-    Only the shape and finiteness are checked, not that the rotation part is orthonormal.
-
-    >>> as_poses(np.eye(3), "T_world_C")
-    Traceback (most recent call last):
-    ...
-    rcm_edu.errors.InputError: T_world_C must have shape (..., 4, 4), got shape (3, 3)
-    """
-    try:
-        arr = np.asarray(T, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be an array of numbers with shape (..., 4, 4); {exc}") from None
-    if arr.shape[-2:] != (4, 4):
-        raise InputError(f"{name} must have shape (..., 4, 4), got shape {arr.shape}")
-    return check_finite(arr, name)
-
-
-def check_finite(x, name: str) -> np.ndarray:
-    """Return ``x`` as a float array, or raise :class:`InputError` naming its first NaN or infinity.
-
-    >>> check_finite([[0.0, 1.0], [np.inf, 2.0]], "T")
-    Traceback (most recent call last):
-    ...
-    rcm_edu.errors.InputError: T must be finite; T[1, 0] is inf
-    """
-    arr = np.asarray(x, dtype=float)
-    finite = np.isfinite(arr)
-    if not finite.all():
-        index = tuple(int(i) for i in np.argwhere(~finite)[0]) if arr.ndim else ()
-        where = f"{name}[{', '.join(map(str, index))}]" if index else name
-        raise InputError(f"{name} must be finite; {where} is {arr[index]}")
-    return arr
+def _pair(x, name: str) -> tuple[float, float]:
+    """``RCMParams.<name>``, a (low, high) pair of real numbers, as floats."""
+    if isinstance(x, (str, bytes)) or not hasattr(x, "__len__") or len(x) != 2:
+        raise InputTypeError(f"RCMParams: {name} must be a (low, high) pair of numbers, got {describe(x)}")
+    return real(x[0], f"{name}[0]", "RCMParams"), real(x[1], f"{name}[1]", "RCMParams")
 
 
 @dataclass(frozen=True)
@@ -188,7 +153,9 @@ class CameraSpec:
     Attributes
     ----------
     width, height : int
-        Image size in pixels; 1280x720 as in the seed.
+        Image size in pixels; 1280x720 as in the seed. At most
+        :data:`~rcm_edu.validation.MAX_IMAGE_SIDE` a side and :data:`~rcm_edu.validation.MAX_IMAGE_PIXELS`
+        in all (:class:`~rcm_edu.errors.InputError` otherwise).
     fov_x_deg : float
         Horizontal field of view in degrees; 60 as the seed's simulator default.
         PyBullet asks for the vertical one: :attr:`fov_y_deg`.
@@ -207,8 +174,8 @@ class CameraSpec:
 
     def __post_init__(self):
         check_image_size(self.width, self.height, "CameraSpec")
-        if not 0 < self.fov_x_deg < 180:
-            raise InputError(f"CameraSpec.fov_x_deg must lie in (0, 180) degrees, got {self.fov_x_deg!r}")
+        real(self.fov_x_deg, "fov_x_deg", "CameraSpec", low=0.0, high=180.0, low_open=True, high_open=True,
+             unit="deg")
         check_clip_planes(self.near, self.far, "CameraSpec")
 
     @property
@@ -216,30 +183,3 @@ class CameraSpec:
         """Vertical field of view in degrees, for the same focal length in pixels."""
         half_x = math.radians(self.fov_x_deg) / 2
         return math.degrees(2 * math.atan(math.tan(half_x) * self.height / self.width))
-
-
-def check_image_size(width, height, owner: str) -> None:
-    """Raise :class:`InputError` unless ``width`` and ``height`` (pixels) are positive integers.
-
-    >>> check_image_size(640.5, 480, "PinholeCamera")
-    Traceback (most recent call last):
-    ...
-    rcm_edu.errors.InputError: PinholeCamera size must be positive integers (pixels), got 640.5x480
-    """
-    if not all(isinstance(n, (int, float, np.integer, np.floating)) and math.isfinite(n) and int(n) == n > 0
-               for n in (width, height)):
-        raise InputError(f"{owner} size must be positive integers (pixels), got {width}x{height}")
-
-
-def check_clip_planes(near, far, owner: str) -> None:
-    """Raise :class:`InputError` unless the clipping planes (m) are finite with ``0 < near < far``.
-
-    >>> check_clip_planes(0.01, float("inf"), "linearize_depth")
-    Traceback (most recent call last):
-    ...
-    rcm_edu.errors.InputError: linearize_depth needs finite clipping planes 0 < near < far, got near=0.01 m, far=inf m
-    """
-    if not (math.isfinite(near) and math.isfinite(far) and 0 < near < far):
-        raise InputError(
-            f"{owner} needs finite clipping planes 0 < near < far, got near={near!r} m, far={far!r} m"
-        )

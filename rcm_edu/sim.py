@@ -19,11 +19,31 @@ import numpy as np
 from . import control
 from ._pybullet import pybullet
 from .camera import PinholeCamera, camera_to_world, depth_to_points, linearize_depth, view_matrix, world_to_pixel
-from .errors import InputError, JointLimitError, NoSurfaceError, SimClosedError, UnreachableError
+from .errors import (
+    ClosedError,
+    InputError,
+    InputTypeError,
+    JointLimitError,
+    NoSurfaceError,
+    SimClosedError,
+    UnreachableError,
+)
 from .kinematics import ik
-from .params import CameraSpec, RCMParams, as_vectors
+from .params import CameraSpec, RCMParams
 from .robot import JOINT_NAMES, LINK_NAMES, urdf
 from .scene import Box, Scene, Sphere, default_scene
+from .validation import (
+    as_vectors,
+    check_finite,
+    choice,
+    default,
+    flag,
+    instance,
+    integer,
+    motion_time,
+    real,
+    real_array,
+)
 
 #: Gravity in the world frame, m/s^2.
 GRAVITY = (0.0, 0.0, -9.81)
@@ -68,6 +88,12 @@ class Frame:
                   "seg": (cam.height, cam.width), "T_world_cam": (4, 4), "q": (3,)}
         for name, shape in shapes.items():
             value = np.array(getattr(self, name))  # a copy: the caller's arrays stay writeable
+            if name in ("rgb", "seg"):
+                if value.dtype.kind not in "iu":
+                    raise InputTypeError(f"Frame.{name} must be an integer array (uint8 colours, body ids), "
+                                         f"got dtype {value.dtype}")
+            else:
+                value = check_finite(value, name, "Frame")
             if value.shape != shape:
                 raise InputError(f"Frame.{name} must have shape {shape} for this camera, got {value.shape}")
             value.flags.writeable = False  # a frame is a record of what was seen
@@ -94,7 +120,8 @@ class Frame:
         ...
         rcm_edu.errors.NoSurfaceError: pixel (80, 90) is outside the 160x90 image
         """
-        u, v = np.broadcast_arrays(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+        where = "Frame.pixel_to_world"
+        u, v = np.broadcast_arrays(real_array(u, "u", where), real_array(v, "v", where))
         finite = np.isfinite(u) & np.isfinite(v)
         inside = finite & self.camera.contains(np.where(finite, u, 0), np.where(finite, v, 0))
         iu = np.rint(np.where(inside, u, 0)).astype(int)
@@ -124,8 +151,7 @@ class Frame:
 
         ``step`` keeps every step-th row and column (a lighter cloud for plotting).
         """
-        if not (int(step) == step >= 1):
-            raise InputError(f"step must be an integer >= 1, got {step!r}")
+        step = integer(step, "step", "Frame.point_cloud", low=1)
         points = depth_to_points(self.depth, self.camera, self.T_world_cam)
         keep = np.zeros_like(self.surface)
         keep[::step, ::step] = True
@@ -203,13 +229,13 @@ class RCMSim:
 
     def __init__(self, params: RCMParams | None = None, camera: PinholeCamera | CameraSpec | None = None,
                  seed: int = 0, scene: Scene | None = None):
-        self.params = params or RCMParams()
+        self.params = default(params, RCMParams, "params", "RCMSim")
+        instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", "RCMSim")
         if camera is None or isinstance(camera, CameraSpec):
             camera = PinholeCamera.from_spec(camera)
-        if not isinstance(camera, PinholeCamera):
-            raise InputError(f"camera must be a PinholeCamera or a CameraSpec, got {type(camera).__name__}")
         self.camera = camera
-        self.scene = scene if scene is not None else default_scene(seed)
+        seed = integer(seed, "seed", "RCMSim")
+        self.scene = default_scene(seed) if scene is None else instance(scene, Scene, "scene", "RCMSim")
         self._client, self.robot_id = _world_with_robot(self.params)
         self._finalizer = weakref.finalize(self, _disconnect, self._client)
         links, joints = {}, {}
@@ -289,10 +315,17 @@ class RCMSim:
 
     def link_pose(self, link: int) -> np.ndarray:
         """``W_link T`` (4x4) of a robot link's URDF frame, as PyBullet computes it now."""
-        state = pybullet.getLinkState(self.robot_id, link, computeForwardKinematics=True, physicsClientId=self.client)
+        cid = self.client
+        link = integer(link, "link", "RCMSim.link_pose", low=-1,
+                       high=pybullet.getNumJoints(self.robot_id, physicsClientId=cid) - 1)
+        if link == -1:  # the base: PyBullet's getLinkState has no link -1
+            position, orientation = pybullet.getBasePositionAndOrientation(self.robot_id, physicsClientId=cid)
+        else:
+            state = pybullet.getLinkState(self.robot_id, link, computeForwardKinematics=True, physicsClientId=cid)
+            position, orientation = state[4], state[5]
         T = np.eye(4)
-        T[:3, :3] = np.reshape(pybullet.getMatrixFromQuaternion(state[5]), (3, 3))
-        T[:3, 3] = state[4]
+        T[:3, :3] = np.reshape(pybullet.getMatrixFromQuaternion(orientation), (3, 3))
+        T[:3, 3] = position
         return T
 
     def tip_position(self) -> np.ndarray:
@@ -316,6 +349,7 @@ class RCMSim:
         mask, ``(groupA & maskB) and (groupB & maskA)``; both masks change, so either rule gives
         the same result).
         """
+        enabled = flag(enabled, "enabled", "RCMSim.set_robot_collisions")
         cid = self.client
         for link in range(-1, pybullet.getNumJoints(self.robot_id, physicsClientId=cid)):
             pybullet.setCollisionFilterGroupMask(self.robot_id, link, ROBOT_GROUP, SCENE_GROUP if enabled else 0,
@@ -334,7 +368,7 @@ class RCMSim:
         millimetre on small boxes and spheres (``notebooks/03_camera.ipynb``), so a safety
         check, not a measurement.
         """
-        a, b = as_vectors(start, "start"), as_vectors(end, "end")
+        a, b = as_vectors(start, "start", where="RCMSim.scene_hit"), as_vectors(end, "end", where="RCMSim.scene_hit")
         if a.shape != (3,) or b.shape != (3,):
             raise InputError(f"scene_hit takes two points of shape (3,), got {a.shape} and {b.shape}")
         body, _, _, point, _ = pybullet.rayTestBatch([a.tolist()], [b.tolist()], collisionFilterMask=SCENE_GROUP,
@@ -365,16 +399,14 @@ class RCMSim:
         It is never stepped and never given a payload, so a payload set with :meth:`set_payload`
         is a disturbance the controllers do not know of.
         """
+        self.client  # noqa: B018 -- a closed sim has no model (SimClosedError), not even the closed one it had
         if getattr(self, "_model", None) is None:
-            self.client  # noqa: B018 -- a closed sim makes no new model (SimClosedError)
             self._model = RobotModel(self.params)
         return self._model
 
     def set_payload(self, mass: float) -> None:
         """Add ``mass`` (kg) at the needle tip (the tip link), in the simulated robot only; 0 removes it."""
-        mass = float(mass)
-        if not (math.isfinite(mass) and mass >= 0):
-            raise InputError(f"payload mass must be finite and >= 0 kg, got {mass!r}")
+        mass = real(mass, "mass", "RCMSim.set_payload", low=0.0, unit="kg")
         if getattr(self, "_tip_mass", None) is None:
             self._tip_mass = pybullet.getDynamicsInfo(self.robot_id, self.tip_link, physicsClientId=self.client)[0]
         pybullet.changeDynamics(self.robot_id, self.tip_link, mass=self._tip_mass + mass, physicsClientId=self.client)
@@ -408,21 +440,23 @@ class RCMSim:
         command has been sent, starting at t = 0 (the first command), and returns the
         :class:`~rcm_edu.control.Response`. Closing it early stops the motion where it is
         (the joints then hold that pose).
+
+        Bounded work: ``time_step`` lies in [1e-4, 0.01] s and the motion, ``trajectory.duration + hold``,
+        lasts at most :data:`~rcm_edu.validation.MAX_MOTION_TIME` s (:class:`~rcm_edu.errors.InputError`).
         """
-        if int(chunk) != chunk or chunk < 1:
-            raise InputError(f"chunk must be an integer >= 1 physics steps, got {chunk!r}")
+        chunk = integer(chunk, "chunk", "RCMSim.run_steps", low=1, unit="physics steps")
         if getattr(controller, "mode", None) not in ("torque", "position"):
             raise InputError(f"controller must be a rcm_edu.control controller, got {type(controller).__name__}")
         if not callable(trajectory) or not hasattr(trajectory, "duration"):
             raise InputError(f"trajectory must be a rcm_edu.control trajectory, got {type(trajectory).__name__}")
-        limits = control.effort_limits() if effort_limits is None else as_vectors(effort_limits, "effort_limits")
+        duration = motion_time(trajectory.duration, "trajectory.duration", "RCMSim.run_steps")
+        hold = motion_time(hold, "hold", "RCMSim.run_steps")
+        motion_time(duration + hold, "trajectory.duration + hold", "RCMSim.run_steps")
+        limits = (control.effort_limits() if effort_limits is None
+                  else as_vectors(effort_limits, "effort_limits", where="RCMSim.run_steps"))
         if limits.shape != (3,) or (limits <= 0).any():
             raise InputError(f"effort_limits must be 3 values > 0, got {limits}")
-        dt = float(time_step)
-        if not (math.isfinite(dt) and 0 < dt <= 0.01):
-            raise InputError(f"time_step must lie in (0, 0.01] s, got {time_step!r}")
-        if not (math.isfinite(hold) and hold >= 0):
-            raise InputError(f"hold must be finite and >= 0 s, got {hold!r}")
+        dt = real(time_step, "time_step", "RCMSim.run_steps", low=1e-4, high=0.01, unit="s")
         cid, body, joints = self.client, self.robot_id, list(self.joint_indices)
         n = int(math.ceil((trajectory.duration + hold) / dt - 1e-9))
         t = dt * np.arange(n + 1)
@@ -504,7 +538,8 @@ class RCMSim:
         :meth:`default_controller`) and logs ``hold`` s more.
 
         An unreachable target (or a line that leaves the workspace) gives ``ok=False``, the reason
-        in ``message`` and the robot unmoved; bad input (NaN, a wrong shape) raises
+        in ``message`` and the robot unmoved; bad input (NaN, a wrong shape, a
+        ``duration`` or ``hold`` beyond :data:`~rcm_edu.validation.MAX_MOTION_TIME`) raises
         :class:`~rcm_edu.errors.InputError`. ``ok`` is True when the tip ends within
         ``SPEC.tolerance`` of ``p``.
 
@@ -512,11 +547,18 @@ class RCMSim:
         steps) that returns the :class:`~rcm_edu.control.MoveResult`; :meth:`move_tip_to` runs it
         to the end.
         """
-        p = as_vectors(p, "p")
+        where = "RCMSim.move_tip_to"
+        p = as_vectors(p, "p", where=where)
         if p.shape != (3,):
             raise InputError(f"move_tip_to takes one target p of shape (3,), got shape {p.shape}")
-        if path not in ("joint", "line"):
-            raise InputError(f'path must be "joint" or "line", got {path!r}')
+        choice(path, ("joint", "line"), "path", where)
+        if duration is not None:
+            duration = motion_time(duration, "duration", where, allow_zero=False)
+        hold = motion_time(hold, "hold", where)
+        integer(chunk, "chunk", where, low=1, unit="physics steps")
+        if controller is not None and getattr(controller, "mode", None) not in ("torque", "position"):
+            raise InputTypeError(f"{where}: controller must be a rcm_edu.control controller, got "
+                                 f"{type(controller).__name__}")
         controller = controller or self.default_controller()
         q0 = self.q
         try:
@@ -545,6 +587,9 @@ class RCMSim:
         over ``samples`` poses of the workspace (seeded) on the controllers' :attr:`model`; the rest
         of the effort is left for feedback.
         """
+        self.client  # noqa: B018 -- a closed sim raises SimClosedError, cached limits or not
+        samples = integer(samples, "samples", "RCMSim.acceleration_limits", low=1, high=100_000)
+        share = real(share, "share", "RCMSim.acceleration_limits", low=0.0, high=1.0, low_open=True)
         cache = self.__dict__.setdefault("_acceleration_limits", {})
         if (samples, share) not in cache:
             rng = np.random.default_rng(0)
@@ -594,13 +639,26 @@ class RobotModel:
     """
 
     def __init__(self, params: RCMParams | None = None):
-        self.params = params or RCMParams()
-        self.client, self.robot_id = _world_with_robot(self.params)
-        self._finalizer = weakref.finalize(self, _disconnect, self.client)
+        self.params = default(params, RCMParams, "params", "RobotModel")
+        self._client, self.robot_id = _world_with_robot(self.params)
+        self._finalizer = weakref.finalize(self, _disconnect, self._client)
+
+    @property
+    def client(self) -> int:
+        """The PyBullet client id; :class:`~rcm_edu.errors.ClosedError` once the model is closed (PyBullet
+        reuses a freed id for the next world it connects)."""
+        if not self._finalizer.alive:
+            raise ClosedError(f"this RobotModel is closed (it was PyBullet client {self._client}): make a new one")
+        return self._client
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` has run."""
+        return not self._finalizer.alive
 
     @staticmethod
     def _list(x, name: str) -> list[float]:
-        x = as_vectors(x, name)
+        x = as_vectors(x, name, where="RobotModel")
         if x.shape != (3,):
             raise InputError(f"{name} must have shape (3,), got {x.shape}")
         return x.tolist()
