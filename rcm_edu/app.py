@@ -52,6 +52,7 @@ from .errors import InputError, NoSurfaceError, UnreachableError
 from .kinematics import ik, tip_position
 from .params import CameraSpec, RCMParams, as_vectors
 from .sim import Frame, RCMSim
+from .validation import default
 
 #: A click succeeds when the tip ends within this distance of the clicked point, m.
 CLICK_TOLERANCE = 1e-3
@@ -115,7 +116,7 @@ def approach_waypoints(q_now, q_target, params: RCMParams | None = None, depth: 
     >>> approach_waypoints([0.0, -1.0, 0.2], [0.3, -0.8, 0.3]).round(2).tolist()
     [[0.0, -1.0, 0.08], [0.3, -0.8, 0.08], [0.3, -0.8, 0.3]]
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "approach_waypoints")
     q_now, q_target = params.check_q(q_now), params.check_q(q_target)
     if q_now.shape != (3,) or q_target.shape != (3,):
         raise InputError(f"approach_waypoints takes two poses of shape (3,), got {q_now.shape} and {q_target.shape}")

@@ -26,6 +26,7 @@ import numpy as np
 from .errors import InputError, UnreachableError
 from .kinematics import ik, jacobian, tip_position
 from .params import RCMParams, as_vectors
+from .validation import check_finite, default, instance, real, real_array
 
 # --------------------------------------------------------------------------------------------
 # 1. Actuators
@@ -144,18 +145,13 @@ def saturate(tau, limits=None) -> np.ndarray:
 
 
 def _check_positive(value, name: str, unit: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number of {unit}, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise InputError(f"{name} must be finite and > 0 {unit}, got {value!r}")
-    return v
+    return real(value, name, low=0.0, low_open=True, unit=unit)
 
 
 def _positive_vector(x, name: str) -> np.ndarray:
     """``x`` as 3 values > 0, one per joint (a scalar is used for every joint)."""
-    x = as_vectors(np.full(3, x, dtype=float) if np.ndim(x) == 0 else x, name)
+    x = real_array(x, name)
+    x = as_vectors(np.full(3, x) if x.ndim == 0 else x, name)
     if x.shape != (3,) or (x <= 0).any():
         raise InputError(f"{name} must be 3 values > 0 (one per joint), got {x}")
     return x
@@ -287,7 +283,7 @@ def quintic(q0, q1, duration=None, v_max=None, a_max=None, params: RCMParams | N
     >>> round(traj.duration, 4), traj(traj.duration / 2)[1].round(4)
     (0.9375, array([1., 0., 0.]))
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "quintic")
     q0, q1 = _check_move(q0, q1, params)
     if duration is None:
         if v_max is None or a_max is None:
@@ -312,7 +308,7 @@ def trapezoidal(q0, q1, v_max, a_max, duration=None, params: RCMParams | None = 
     >>> round(traj.duration, 4), traj(0.5)[1].round(4)   # joint 1 cruises at its v_max, joint 2 at half
     (0.75, array([2., 1., 0.]))
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "trapezoidal")
     q0, q1 = _check_move(q0, q1, params)
     v, a = _positive_vector(v_max, "v_max"), _positive_vector(a_max, "a_max")
     dist = np.abs(q1 - q0)
@@ -398,7 +394,7 @@ def cartesian_line(q0, p1, duration=None, v_max=None, a_max=None, params: RCMPar
     >>> bool(np.allclose(tip_position(traj(0.25)[0]), tip_position(q0) + [0.0, 0.025, 0.0]))
     True
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "cartesian_line")
     q0 = params.check_q(q0)
     p1 = as_vectors(p1, "p1")
     if q0.shape != (3,) or p1.shape != (3,):
@@ -463,7 +459,7 @@ def damping_for_overshoot(overshoot: float) -> float:
     >>> round(damping_for_overshoot(0.02), 4)
     0.7797
     """
-    mp = float(overshoot)
+    mp = real(overshoot, "overshoot", "damping_for_overshoot")
     if not 0 < mp < 1:
         raise InputError(f"overshoot must be a fraction in (0, 1), got {overshoot!r}")
     log = math.log(mp)
@@ -481,6 +477,8 @@ def natural_frequency_for_settling(settling_time: float, zeta: float, band: floa
     29.17
     """
     ts = _check_positive(settling_time, "settling_time", "s")
+    zeta = real(zeta, "zeta", "natural_frequency_for_settling")
+    band = real(band, "band", "natural_frequency_for_settling")
     if not 0 < zeta <= 1:
         raise InputError(f"zeta must lie in (0, 1], got {zeta!r}")
     if not 0 < band < 1:
@@ -507,8 +505,8 @@ def pd_gains(inertia, wn, zeta) -> tuple[np.ndarray, np.ndarray]:
     >>> kp.round(3), kd.round(3)
     (array([ 9., 18., 90.]), array([0.6, 1.2, 6. ]))
     """
-    m = np.asarray(inertia, dtype=float)
-    wn, zeta = np.asarray(wn, dtype=float), np.asarray(zeta, dtype=float)
+    m = real_array(inertia, "inertia", "pd_gains")
+    wn, zeta = check_finite(wn, "wn", "pd_gains"), check_finite(zeta, "zeta", "pd_gains")
     if not (np.isfinite(m).all() and (m > 0).all()):
         raise InputError(f"inertia must be finite and > 0, got {m}")
     if not ((wn > 0).all() and (zeta > 0).all()):
@@ -527,8 +525,8 @@ def pid_gains(inertia, wn, zeta, wi) -> tuple[np.ndarray, np.ndarray, np.ndarray
     [200.0, 25.0, 500.0]
     """
     kp, kd = pd_gains(inertia, wn, zeta)
-    m = np.asarray(inertia, dtype=float)
-    wi = np.asarray(wi, dtype=float)
+    m = real_array(inertia, "inertia", "pid_gains")
+    wi = check_finite(wi, "wi", "pid_gains")
     if not (wi > 0).all():
         raise InputError(f"wi must be > 0 rad/s, got {wi}")
     return kp + kd * wi, kd + m * wi, kp * wi
@@ -549,6 +547,11 @@ def spec_gains(spec: Specification, inertia, trajectory_time: float = 0.0, zeta:
     >>> round(float(np.sqrt(kp)), 2), float(ki)   # wn (rad/s) for a 0.1 % step in 0.3 s, no integral
     (30.78, 0.0)
     """
+    where = "spec_gains"
+    instance(spec, Specification, "spec", where)
+    zeta = real(zeta, "zeta", where)
+    trajectory_time = real(trajectory_time, "trajectory_time", where, unit="s")
+    integral_ratio = real(integral_ratio, "integral_ratio", where, low=0.0)
     zeta_min = damping_for_overshoot(spec.overshoot)
     if zeta < zeta_min:
         raise InputError(f"zeta = {zeta:.3f} overshoots more than {100 * spec.overshoot:.1f} %: "
@@ -913,7 +916,7 @@ class Specification:
     def check(self, response: Response, p_target, p_start=None, params: RCMParams | None = None) -> SpecCheck:
         """Judge a logged move toward ``p_target`` (m, world) by :func:`tip_metrics`, the joint
         limits of ``params`` and ``response.peak_effort_ratio``."""
-        params = params or RCMParams()
+        params = default(params, RCMParams, "params", "Specification.check")
         m = tip_metrics(response.t, response.tip, p_target, p_start, self.tolerance)
         limits = params.limits
         excess = float(np.max(np.maximum(limits[:, 0] - response.q, response.q - limits[:, 1])))
@@ -944,7 +947,7 @@ def random_moves(n: int, seed: int, length: float = SPEC.move, min_height: float
     >>> [(q.shape, round(float(np.linalg.norm(p - tip_position(q))), 6)) for q, p in random_moves(2, seed=0)]
     [((3,), 0.1), ((3,), 0.1)]
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "random_moves")
     rng = np.random.default_rng(seed)
     lim = params.limits
     margin = np.array([0.3, 0.05, 0.05])

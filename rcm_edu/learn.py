@@ -33,6 +33,7 @@ from threadpoolctl import threadpool_limits
 from .errors import InputError, TrainingDataError
 from .kinematics import tip_position
 from .params import RCMParams, as_vectors
+from .validation import default
 
 #: The documented accuracy of :class:`LearnedIK` with its default settings, trained on the
 #: training part of ``sample_workspace(20_000, seed=0).split(0.2, seed=0)``: the median
@@ -107,7 +108,7 @@ def sample_joint_space(n: int, params: RCMParams | None = None, seed: int = 0) -
     >>> bool(np.all(data.q[:, 2] >= 0.05) and np.all(data.q[:, 2] <= 0.45))
     True
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "sample_joint_space")
     limits = params.limits
     q = np.random.default_rng(seed).uniform(limits[:, 0], limits[:, 1], size=(_count(n), 3))
     return Dataset(tip_position(q, params), q, "joints")
@@ -126,7 +127,7 @@ def sample_workspace(n: int, params: RCMParams | None = None, seed: int = 0) -> 
     >>> bool(np.allclose(np.linalg.norm(data.p - RCMParams().remote_centre, axis=1), data.q[:, 2]))
     True
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "sample_workspace")
     rng = np.random.default_rng(seed)
     n = _count(n)
     theta1 = rng.uniform(*params.theta1_limits, size=n)
@@ -281,7 +282,7 @@ class LearnedIK:
 
     def __init__(self, params: RCMParams | None = None, hidden_layer_sizes: tuple[int, ...] = (64, 64),
                  max_iter: int = 100, encode_theta1: bool = True, random_state: int = 0):
-        self.params = params or RCMParams()
+        self.params = default(params, RCMParams, "params", "LearnedIK")
         self.hidden_layer_sizes = tuple(hidden_layer_sizes)
         self.max_iter = max_iter
         self.encode_theta1 = encode_theta1

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import RCMParams
+from .validation import default
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,7 @@ def base_link_direction(params: RCMParams | None = None) -> np.ndarray:
     >>> np.degrees(np.arctan2(*base_link_direction()[::-1])).round(6)
     np.float64(40.0)
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "base_link_direction")
     angle = np.mean(params.theta2_limits) + np.pi / 2
     return np.array([np.cos(angle), np.sin(angle)])
 
@@ -111,7 +112,7 @@ def plane_pivots(theta2, params: RCMParams | None = None) -> dict[str, np.ndarra
     >>> np.allclose(pivots["holder_front"], [0.0, 0.12]), np.allclose(pivots["holder_back"], [0.0, 0.24])
     (True, True)
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "plane_pivots")
     upper, crank = params.link_lengths
     theta2 = np.asarray(theta2, dtype=float)
     f = base_link_direction(params)
@@ -136,7 +137,7 @@ def plane_to_world(points, theta1, params: RCMParams | None = None) -> np.ndarra
     >>> plane_to_world([0.1, -0.05], np.pi / 2).round(6)
     array([-0.  , -0.1 ,  0.25])
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "plane_to_world")
     points = np.asarray(points, dtype=float)
     theta1 = np.asarray(theta1, dtype=float)
     c1, s1 = np.cos(theta1), np.sin(theta1)
@@ -155,7 +156,7 @@ def linkage_pose(q, params: RCMParams | None = None) -> LinkagePose:
     >>> np.allclose(holder / np.linalg.norm(holder), [-0.5, 0.0, -np.sqrt(3) / 2])
     True
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "linkage_pose")
     q = np.asarray(q, dtype=float)
     pivots = plane_pivots(q[..., 1], params)
     return LinkagePose(**{name: plane_to_world(p, q[..., 0], params) for name, p in pivots.items()})

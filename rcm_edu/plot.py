@@ -10,6 +10,7 @@ import numpy as np
 
 from .kinematics import camera_pose, fk
 from .params import RCMParams
+from .validation import default
 
 
 def draw_robot(ax, q, params: RCMParams | None = None, target=None, frames: bool = True):
@@ -20,7 +21,7 @@ def draw_robot(ax, q, params: RCMParams | None = None, target=None, frames: bool
     the camera (a small blue square), the table top (z = 0) and, when ``frames``, the tip
     frame's axes (x red, y green, z blue). ``target`` (3,) is drawn as a black cross.
     """
-    params = params or RCMParams()
+    params = default(params, RCMParams, "params", "draw_robot")
     T = fk(q, params)
     centre, tip = params.remote_centre, T[:3, 3]
     axis = T[:3, 2]

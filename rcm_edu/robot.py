@@ -23,6 +23,7 @@ import math
 
 from .control import MOTORS
 from .params import JOINT_NAMES, RCMParams
+from .validation import default
 
 #: Link names in chain order; PyBullet's link index of each is its position minus one (base = -1).
 LINK_NAMES = ("base", "yaw_link", "pitch_link", "needle", "tip", "camera")
@@ -124,7 +125,7 @@ def urdf(params: RCMParams | None = None) -> str:
     >>> text.count("<link "), text.count('type="revolute"'), text.count('type="prismatic"')
     (6, 2, 1)
     """
-    p = params or RCMParams()
+    p = default(params, RCMParams, "params", "urdf")
     half_pi = math.pi / 2
     post_bottom, post_top = 0.02, p.l1 - 0.025
     post_h = post_top - post_bottom

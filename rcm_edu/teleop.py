@@ -61,10 +61,11 @@ import numpy as np
 
 from . import control
 from ._pybullet import pybullet
-from .errors import InputError
+from .errors import ClosedError, InputError, InputTypeError
 from .kinematics import axis_distance_to_remote_centre, camera_pose, jacobian, tip_position
-from .params import CameraSpec, RCMParams, as_vectors
-from .sim import CONTROL_TIME_STEP
+from .params import CameraSpec, RCMParams
+from .sim import CONTROL_TIME_STEP, RCMSim
+from .validation import as_poses, as_vector, as_vectors, check_finite, instance, real
 
 #: Radial dead zone of a stick: deflections below this (of full scale) count as released.
 DEAD_ZONE = 0.15
@@ -209,8 +210,12 @@ def camera_velocity(u, T_world_cam, speed: float) -> np.ndarray:
     >>> camera_velocity([1, 0, 0], camera_pose(RCMParams().home), 0.02).round(4)  # right: +y in the world
     array([0.  , 0.02, 0.  ])
     """
-    T = np.asarray(T_world_cam, dtype=float)
-    return float(speed) * (T[:3, :3] @ limit_norm(as_vectors(u, "u")))
+    where = "camera_velocity"
+    T = as_poses(T_world_cam, "T_world_cam", where)
+    if T.shape != (4, 4):
+        raise InputError(f"{where}: T_world_cam must be one pose of shape (4, 4), got shape {T.shape}")
+    speed = real(speed, "speed", where, low=0.0, unit="m/s")
+    return speed * (T[:3, :3] @ limit_norm(as_vector(u, "u", where=where)))
 
 
 def damping(sigma_min: float, threshold: float = DAMPING_THRESHOLD, max_damping: float = MAX_DAMPING) -> float:
@@ -223,6 +228,9 @@ def damping(sigma_min: float, threshold: float = DAMPING_THRESHOLD, max_damping:
     >>> damping(0.1), damping(0.0), round(damping(0.01), 5)
     (0.0, 0.02, 0.01732)
     """
+    sigma_min = real(sigma_min, "sigma_min", "damping", low=0.0, unit="m/rad")
+    threshold = real(threshold, "threshold", "damping", low=0.0, low_open=True, unit="m/rad")
+    max_damping = real(max_damping, "max_damping", "damping", low=0.0, unit="m/rad")
     if sigma_min >= threshold:
         return 0.0
     return max_damping * math.sqrt(1.0 - (sigma_min / threshold) ** 2)
@@ -242,8 +250,10 @@ def damped_rate(J, v, threshold: float = DAMPING_THRESHOLD, max_damping: float =
     >>> damped_rate(jacobian([0.0, -np.pi / 2, 0.2]), [0.0, 0.01, 0.0]).round(4)  # vertical needle
     array([-0.,  0.,  0.])
     """
-    J = np.asarray(J, dtype=float)
-    v = as_vectors(v, "v")
+    J = check_finite(J, "J", "damped_rate")
+    if J.shape != (3, 3):
+        raise InputError(f"damped_rate: J must have shape (3, 3), got shape {J.shape}")
+    v = as_vector(v, "v", where="damped_rate")
     return _damped_solve(J, v, damping(float(np.linalg.svd(J, compute_uv=False)[-1]), threshold, max_damping))
 
 
@@ -353,18 +363,23 @@ class Teleop:
 
     def __init__(self, sim, viewer=None, *, servo=None, speed: float = DEFAULT_SPEED, tick: float = TICK,
                  preview: CameraSpec | None = PREVIEW, blocked: Callable[[], str | None] | None = None):
-        self._sim = sim
+        where = "Teleop"
+        self._sim = instance(sim, RCMSim, "sim", where)
+        self._closed = False
         self._follow: Callable[[], object] | None = None
+        if blocked is not None and not callable(blocked):
+            raise InputTypeError(f"{where}: blocked must be a callable or None, got {type(blocked).__name__}")
         self.blocked = blocked
         self.params: RCMParams = sim.params
+        if viewer is not None and not callable(getattr(viewer, "show", None)):
+            raise InputTypeError(f"{where}: viewer must be a rcm_edu.Viewer or None, got {type(viewer).__name__}")
         self.viewer = viewer
+        if servo is not None and getattr(servo, "mode", None) not in ("torque", "position"):
+            raise InputTypeError(f"{where}: servo must be a rcm_edu.control controller, got {type(servo).__name__}")
         self.servo = servo or control.BuiltinPosition()
-        self.speed = float(speed)
-        if not (math.isfinite(self.speed) and 0 < self.speed <= SPEED_LIMIT):
-            raise InputError(f"speed must lie in (0, {SPEED_LIMIT}] m/s, got {speed!r}")
-        self.tick = float(tick)
-        if not (math.isfinite(self.tick) and 1e-3 <= self.tick <= 0.5):
-            raise InputError(f"tick must lie in [0.001, 0.5] s, got {tick!r}")
+        self.speed = real(speed, "speed", where, low=0.0, high=SPEED_LIMIT, low_open=True, unit="m/s")
+        self.tick = real(tick, "tick", where, low=1e-3, high=0.5, unit="s")
+        instance(preview, (CameraSpec, type(None)), "preview", where)
         self.mode = "tip"
         self.note = ""
         self.input_note = ""
@@ -396,7 +411,7 @@ class Teleop:
 
     @sim.setter
     def sim(self, sim) -> None:
-        self._sim = sim
+        self._sim = instance(sim, RCMSim, "sim", "Teleop.sim")
         self._q_ref = sim.q
 
     # -- the resolved-rate command ---------------------------------------------------------
@@ -415,10 +430,11 @@ class Teleop:
         Raises :class:`~rcm_edu.errors.InputError` for a NaN, infinite or mis-shaped ``v_tip`` or a
         ``dt`` outside [0.001, 1] s.
         """
-        v = as_vectors(v_tip, "v_tip")
+        self._check_open()
+        v = as_vectors(v_tip, "v_tip", where="Teleop.command")
         if v.shape != (3,):
             raise InputError(f"v_tip must be one velocity of shape (3,), got shape {v.shape}")
-        dt = self._check_dt(dt)
+        dt = self._check_dt(dt, "Teleop.command")
         q_ref = self._reference()
         limited = []
         floor_rate = min(0.0, (TABLE_CLEARANCE - float(tip_position(q_ref, self.params)[2])) / dt)
@@ -435,10 +451,11 @@ class Teleop:
 
         The same limits as :meth:`command` (joint rates, joint limits, the table); no Jacobian.
         """
-        qd = np.array(as_vectors(qd, "qd"))
+        self._check_open()
+        qd = np.array(as_vectors(qd, "qd", where="Teleop.command_joints"))
         if qd.shape != (3,):
             raise InputError(f"qd must be one rate vector of shape (3,), got shape {qd.shape}")
-        dt = self._check_dt(dt)
+        dt = self._check_dt(dt, "Teleop.command_joints")
         q_ref = self._reference()
         limited = []
         q_next = q_ref + qd * dt
@@ -451,13 +468,8 @@ class Teleop:
             limited.append(f"the table ({1e3 * TABLE_CLEARANCE:.0f} mm clearance)")
         return self._advance(q_ref, qd, dt, 0.0, limited)
 
-    def _check_dt(self, dt) -> float:
-        try:
-            dt = float(dt)
-        except (TypeError, ValueError):
-            raise InputError(f"dt must be a number of seconds, got {dt!r}") from None
-        if not (math.isfinite(dt) and 1e-3 <= dt <= 1.0):
-            raise InputError(f"dt must lie in [0.001, 1] s, got {dt!r}")
+    def _check_dt(self, dt, where: str = "Teleop") -> float:
+        dt = real(dt, "dt", where, low=1e-3, high=1.0, unit="s")
         return CONTROL_TIME_STEP * math.ceil(dt / CONTROL_TIME_STEP - 1e-9)
 
     def _reference(self) -> np.ndarray:
@@ -536,6 +548,7 @@ class Teleop:
     def plan_home(self) -> control.Trajectory:
         """The quintic joint trajectory from the reference to ``params.home`` within a tenth of the motors'
         speeds and the sim's acceleration limits; the loop (or :meth:`home`) plays it."""
+        self._check_open()
         start = self._reference()
         traj = control.quintic(start, self.params.home, None, 0.1 * control.velocity_limits(),
                                0.1 * self.sim.acceleration_limits(), self.params)
@@ -544,6 +557,7 @@ class Teleop:
 
     def home(self) -> np.ndarray:
         """Go home now, under physics (the whole quintic of :meth:`plan_home`); return the measured q."""
+        self._check_open()
         self.plan_home()
         while self._plan is not None:
             self._play_plan(self.tick)
@@ -566,6 +580,7 @@ class Teleop:
 
     def input(self) -> np.ndarray:
         """The normalised command ``u = (right, down, in)`` from the gamepad, the held keys and a nudge."""
+        self._check_open()
         u = np.zeros(3)
         ctrl = self.controller
         if ctrl.connected:
@@ -586,7 +601,7 @@ class Teleop:
 
     def joint_rates(self, u) -> np.ndarray:
         """Joint jogging: ``qd = (-u_right w1, -u_down w2, u_in w3)`` (rad/s, rad/s, m/s), ``w = JOINT_SPEEDS``."""
-        u = as_vectors(u, "u")
+        u = as_vector(u, "u", where="Teleop.joint_rates")
         return np.array([-u[0], -u[1], u[2]]) * np.array(JOINT_SPEEDS)
 
     def step(self, dt: float | None = None) -> bool:
@@ -598,7 +613,8 @@ class Teleop:
         moves nothing and forgets the held keys; afterwards input is ignored until it has read
         zero once (a stick held through the pause must be released and pushed again).
         """
-        dt = self.tick if dt is None else dt
+        self._check_open()
+        dt = self.tick if dt is None else self._check_dt(dt, "Teleop.step")
         reason = self.blocked() if self.blocked is not None else None
         if reason:  # another motion owns the robot: no physics here, nothing to resume
             self._moving, self._plan, self._nudge = False, None, None
@@ -649,6 +665,7 @@ class Teleop:
 
     def wake(self) -> None:
         """Start the loop task on the running event loop (the kernel's) unless it already runs."""
+        self._check_open()
         if self._task is not None and not self._task.done():
             return
         try:
@@ -678,6 +695,9 @@ class Teleop:
 
     def on_motion(self, callback: Callable[[Teleop], None]) -> None:
         """Call ``callback(teleop)`` after every step that moved the robot (e.g. an app redraws its image)."""
+        self._check_open()
+        if not callable(callback):
+            raise InputTypeError(f"Teleop.on_motion: callback must be callable, got {type(callback).__name__}")
         self._listeners.append(callback)
 
     def _shown_q(self) -> np.ndarray:
@@ -780,7 +800,8 @@ class Teleop:
 
     def nudge(self, u) -> None:
         """Jog with the command ``u = (right, down, in)`` for :data:`NUDGE_TIME` s (an on-screen button)."""
-        self._nudge = (limit_norm(np.clip(as_vectors(u, "u"), -1, 1)), NUDGE_TIME)
+        self._check_open()
+        self._nudge = (limit_norm(np.clip(as_vector(u, "u", where="Teleop.nudge"), -1, 1)), NUDGE_TIME)
         self.wake()
 
     def _start_home(self) -> None:
@@ -832,8 +853,16 @@ class Teleop:
             self.wake()
         # disconnected: input() now reads zeros, so a running loop stops the robot and ends
 
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ClosedError("this Teleop is closed: make a new one (rcm_edu.teleop.attach for an app)")
+
     def close(self) -> None:
-        """Stop jogging and cancel the loop task (the sim and viewer stay the caller's)."""
+        """Stop jogging and cancel the loop task (the sim and viewer stay the caller's). Idempotent; afterwards
+        every method but :meth:`stop` and :meth:`close` raises :class:`~rcm_edu.errors.ClosedError`."""
+        if self._closed:
+            return
+        self._closed = True
         self.stop()
         if self._task is not None and not self._task.done():
             self._task.cancel()

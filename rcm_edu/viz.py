@@ -50,6 +50,7 @@ from .kinematics import camera_pose, fk
 from .linkage import linkage_pose
 from .params import CameraSpec, RCMParams, as_vectors
 from .scene import Box, Scene, Sphere, default_scene
+from .validation import default
 
 log = logging.getLogger(__name__)
 
@@ -348,7 +349,7 @@ class Viewer:
 
     def __init__(self, params: RCMParams | None = None, scene: Scene | None = None, camera=None, *,
                  port: int = DEFAULT_PORT, frustum_depth: float = 0.12, trail_length: int = 2000):
-        self.params = params or RCMParams()
+        self.params = default(params, RCMParams, "params", "Viewer")
         self.scene = scene if scene is not None else default_scene()
         if camera is None or isinstance(camera, CameraSpec):
             camera = PinholeCamera.from_spec(camera)
