@@ -48,11 +48,11 @@ from ipyevents import Event
 from PIL import Image, ImageDraw
 
 from .camera import PinholeCamera, world_to_camera
-from .errors import InputError, NoSurfaceError, UnreachableError
+from .errors import ClosedError, InputError, InputTypeError, NoSurfaceError, UnreachableError
 from .kinematics import ik, tip_position
-from .params import CameraSpec, RCMParams, as_vectors
+from .params import CameraSpec, RCMParams
 from .sim import Frame, RCMSim
-from .validation import default
+from .validation import check_image_size, default, describe, flag, instance, integer, is_real, real
 
 #: A click succeeds when the tip ends within this distance of the clicked point, m.
 CLICK_TOLERANCE = 1e-3
@@ -93,9 +93,11 @@ def css_to_pixel(x_css, y_css, displayed_width, displayed_height, width: int, he
     >>> css_to_pixel(312.5, 100.0, 625, 351.5625, 1280, 720)
     array([639.5, 204.3])
     """
-    x, y, w, h = (float(as_vectors([value], name, size=1)[0])
+    where = "css_to_pixel"
+    x, y, w, h = (real(value, name, where)
                   for value, name in ((x_css, "x_css"), (y_css, "y_css"),
                                       (displayed_width, "displayed_width"), (displayed_height, "displayed_height")))
+    width, height = check_image_size(width, height, where)
     if w <= 0 or h <= 0:
         raise InputError(f"the displayed image must have a size > 0 CSS px, got {w:g} x {h:g}")
     return np.array([x * width / w - 0.5, y * height / h - 0.5])
@@ -239,14 +241,19 @@ class ClickApp:
 
     def __init__(self, sim: RCMSim | None = None, viewer=None, *, camera=None, seed: int = 0, speed: float = 1.0,
                  live: bool = True):
+        where = "ClickApp"
+        instance(sim, (RCMSim, type(None)), "sim", where)
+        if sim is not None and sim.closed:
+            raise ClosedError(f"{where}: sim is a closed RCMSim: give an open one (or none)")
+        if viewer is not None and viewer is not False and not callable(getattr(viewer, "show", None)):
+            raise InputTypeError(f"{where}: viewer must be a rcm_edu.Viewer, None or False, got {describe(viewer)}")
+        self.seed = integer(seed, "seed", where)
+        self.speed = self._check_speed(speed)
+        self.live = flag(live, "live", where)
+        self._closed = False
         self._own_sim = sim is None
         self.sim = RCMSim(camera=camera, seed=seed) if sim is None else sim
-        if not isinstance(self.sim, RCMSim):
-            raise InputError(f"sim must be an RCMSim, got {type(self.sim).__name__}")
         self.sim.set_robot_collisions(False)
-        self.seed = int(seed)
-        self.speed = self._check_speed(speed)
-        self.live = bool(live)
         self._own_viewer = viewer is None
         if viewer is None:
             from .viz import Viewer
@@ -274,6 +281,7 @@ class ClickApp:
 
     def refresh(self) -> Frame:
         """Render the camera, show the frame (it becomes :attr:`frame`) and the robot in the 3-D view."""
+        self._check_open("refresh")
         self.frame = self.sim.render()
         self._show_frame()
         if self.viewer is not None:
@@ -288,7 +296,10 @@ class ClickApp:
         wall times in s: ``"pixel to world"`` (deprojection), ``"ik"``, ``"line check"``,
         ``"to first command"`` (from the call until the first physics command), ``"motion"``
         and ``"final view"`` (the last render and display).
+
+        Raises :class:`~rcm_edu.errors.ClosedError` once the app or its sim is closed (the app stays idle).
         """
+        self._check_open("click")
         return self._submit(self._click_steps(u, v, time.perf_counter(), None), wait=True)
 
     def handle_event(self, event: dict):
@@ -299,6 +310,8 @@ class ClickApp:
         :class:`ClickResult`). A click while the needle moves is refused at once.
         """
         start = time.perf_counter()
+        instance(event, dict, "event", "ClickApp.handle_event")
+        self._check_open("handle_event")
         if event.get("type") != "click":
             return None
         try:
@@ -317,14 +330,18 @@ class ClickApp:
 
         The home button does the same as a task on the kernel's loop, like a click in the page.
         """
+        self._check_open("home")
         return self._submit(self._home_steps(), wait=True)
 
     def new_targets(self, seed: int | None = None) -> None:
         """Rebuild the world with the scene of ``seed`` (default: the next seed), the robot where it is."""
+        self._check_open("new_targets")
+        if seed is not None:
+            seed = integer(seed, "seed", "ClickApp.new_targets")
         if self._busy:
             self._set_message("new targets: refused, the needle is moving; try again once it has stopped")
             return
-        self.seed = self.seed + 1 if seed is None else int(seed)
+        self.seed = self.seed + 1 if seed is None else seed
         old, q = self.sim, self.sim.q
         self.sim = RCMSim(old.params, old.camera, seed=self.seed)
         self.sim.set_robot_collisions(False)
@@ -342,12 +359,17 @@ class ClickApp:
         self._set_message(f"new targets (scene seed {self.seed}): {names}")
 
     def set_resolution(self, width: int, height: int) -> None:
-        """Render at ``width`` x ``height`` pixels from now on (same field of view); shows a new frame."""
+        """Render at ``width`` x ``height`` pixels from now on (same field of view); shows a new frame.
+
+        The size is checked (:func:`rcm_edu.validation.check_image_size`) before anything is rendered.
+        """
+        self._check_open("set_resolution")
+        check_image_size(width, height, "ClickApp.set_resolution")
         if self._busy:
             self._set_message("resolution: refused, the needle is moving; try again once it has stopped")
             return
         cam = self.sim.camera
-        spec = CameraSpec(int(width), int(height), cam.fov_x_deg, cam.near, cam.far)
+        spec = CameraSpec(width, height, cam.fov_x_deg, cam.near, cam.far)
         self.sim.camera = PinholeCamera.from_spec(spec)
         self.refresh()
         self._set_message(f"camera at {width}x{height} px, f = {self.sim.camera.fx:.1f} px")
@@ -357,8 +379,12 @@ class ClickApp:
         (its sim, its viewer).
 
         The motion stops at once: its generator is closed and the app marked idle here, before the
-        sim goes, so the cancelled task has nothing left to do with PyBullet.
+        sim goes, so the cancelled task has nothing left to do with PyBullet. Idempotent; afterwards every
+        method but :meth:`close` raises :class:`~rcm_edu.errors.ClosedError`.
         """
+        if self._closed:
+            return
+        self._closed = True
         if self._task is not None and not self._task.done():
             if self._steps is not None:
                 self._steps.close()
@@ -491,10 +517,12 @@ class ClickApp:
 
     @staticmethod
     def _check_pixel(u, v, frame: Frame, known: dict) -> np.ndarray:
+        if not (is_real(u) and is_real(v)):
+            raise _Refused(f"a click needs two real numbers (u, v), got u = {describe(u)}, v = {describe(v)}")
         try:
             pixel = np.array([float(u), float(v)])
-        except (TypeError, ValueError):
-            raise _Refused(f"a click needs two numbers (u, v), got {u!r}, {v!r}") from None
+        except OverflowError:
+            raise _Refused(f"pixel (u, v) = ({u}, {v}) is far outside the image: click on the picture") from None
         if not np.isfinite(pixel).all():
             raise _Refused(f"pixel ({u}, {v}) is not finite: click on the picture")
         known["pixel"] = pixel
@@ -558,6 +586,8 @@ class ClickApp:
                     time.sleep(delay)
         except Exception as exc:  # never a traceback in the page: the status says what broke
             return self._end(self._crashed(exc))
+        finally:
+            self._idle()  # whatever escaped, the app is not left busy
 
     async def _run_async(self, steps) -> ClickResult:
         self._begin()
@@ -576,22 +606,31 @@ class ClickApp:
             raise
         except Exception as exc:
             return self._end(self._crashed(exc))
+        finally:
+            self._idle()
 
     def _begin(self) -> None:
         self._busy = True
         self._enable_controls(False)
         self._last_live = time.perf_counter()
 
-    def _end(self, result: ClickResult) -> ClickResult:
+    def _idle(self) -> None:
         self._busy = False
         self._state = "idle"
         self._enable_controls(True)
+
+    def _end(self, result: ClickResult) -> ClickResult:
+        self._idle()
         return self._record(result)
 
     def _crashed(self, exc: Exception) -> ClickResult:
-        self.sim.hold()
-        return ClickResult(False, f"the move stopped on an error: {type(exc).__name__}: {exc}", q=self.sim.q,
-                           tip=self.sim.tip_position())
+        """The result of a motion stopped by ``exc``: the robot held where it is, unless its sim is gone."""
+        message = f"the move stopped on an error: {type(exc).__name__}: {exc}"
+        try:
+            self.sim.hold()
+            return ClickResult(False, message, q=self.sim.q, tip=self.sim.tip_position())
+        except ClosedError:
+            return ClickResult(False, message)
 
     def _between_chunks(self, simulated: float, wall0: float) -> float:
         """Update the views while moving; return how long to wait (s) to keep to :attr:`speed`."""
@@ -711,8 +750,16 @@ class ClickApp:
         )
         self.status.value = f'<table class="rcm-status-table" style="font-size:90%;line-height:1.3">{body}</table>'
 
+    def _check_open(self, method: str) -> None:
+        if self._closed:
+            raise ClosedError(f"ClickApp.{method}: this ClickApp is closed: make a new one")
+        if self.sim.closed:
+            raise ClosedError(f"ClickApp.{method}: the app's RCMSim is closed: make a new app (or give it an open sim)")
+
     @staticmethod
     def _check_speed(speed) -> float:
+        if not is_real(speed):
+            raise InputTypeError(f"ClickApp: speed must be a real number (math.inf: fastest), got {describe(speed)}")
         speed = float(speed)
         if not speed > 0:  # also NaN
             raise InputError(f"speed must be > 0 simulated s per wall s (math.inf: fastest), got {speed!r}")
