@@ -30,10 +30,10 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from threadpoolctl import threadpool_limits
 
-from .errors import InputError, TrainingDataError
+from .errors import InputError, InputTypeError, TrainingDataError
 from .kinematics import tip_position
 from .params import RCMParams, as_vectors
-from .validation import default
+from .validation import default, describe, flag, integer, real
 
 #: The documented accuracy of :class:`LearnedIK` with its default settings, trained on the
 #: training part of ``sample_workspace(20_000, seed=0).split(0.2, seed=0)``: the median
@@ -78,6 +78,8 @@ class Dataset:
 
         ``test`` holds ``round(test_fraction * n)`` samples (at least one of each part).
         """
+        test_fraction = real(test_fraction, "test_fraction", "Dataset.split")
+        seed = integer(seed, "seed", "Dataset.split")
         n = len(self)
         n_test = round(test_fraction * n)
         if not (0 < test_fraction < 1 and 0 < n_test < n):
@@ -283,10 +285,17 @@ class LearnedIK:
     def __init__(self, params: RCMParams | None = None, hidden_layer_sizes: tuple[int, ...] = (64, 64),
                  max_iter: int = 100, encode_theta1: bool = True, random_state: int = 0):
         self.params = default(params, RCMParams, "params", "LearnedIK")
-        self.hidden_layer_sizes = tuple(hidden_layer_sizes)
-        self.max_iter = max_iter
-        self.encode_theta1 = encode_theta1
-        self.random_state = random_state
+        where = "LearnedIK"
+        if isinstance(hidden_layer_sizes, (str, bytes)) or not hasattr(hidden_layer_sizes, "__iter__"):
+            raise InputTypeError(f"{where}: hidden_layer_sizes must be a tuple of layer sizes, got "
+                                 f"{describe(hidden_layer_sizes)}")
+        self.hidden_layer_sizes = tuple(integer(n, f"hidden_layer_sizes[{i}]", where, low=1, high=10_000)
+                                        for i, n in enumerate(hidden_layer_sizes))
+        if not self.hidden_layer_sizes:
+            raise InputError(f"{where}: hidden_layer_sizes must hold at least one layer, got ()")
+        self.max_iter = integer(max_iter, "max_iter", where, low=1, high=100_000, unit="epochs")
+        self.encode_theta1 = flag(encode_theta1, "encode_theta1", where)
+        self.random_state = integer(random_state, "random_state", where)
         self.model_: TransformedTargetRegressor | None = None
         self._training_rows: frozenset[bytes] = frozenset()
 
@@ -324,7 +333,7 @@ class LearnedIK:
         Shape (..., 3) in (rad, rad, m); theta1 in [-pi, pi] when encoded. Not clipped to
         the joint limits, and not checked for reachability (see the class notes).
         """
-        p = as_vectors(p, "p")
+        p = as_vectors(p, "p", where="LearnedIK.predict")
         out = self._fitted().predict(p.reshape(-1, 3))
         q = decode_joints(out) if self.encode_theta1 else out
         return q.reshape(p.shape)

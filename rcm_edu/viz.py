@@ -45,12 +45,12 @@ with warnings.catch_warnings():
     from meshcat.visualizer import ViewerWindow, Visualizer
 
 from .camera import PinholeCamera
-from .errors import InputError
+from .errors import ClosedError, InputError, InputTypeError
 from .kinematics import camera_pose, fk
 from .linkage import linkage_pose
-from .params import CameraSpec, RCMParams, as_vectors
+from .params import CameraSpec, RCMParams
 from .scene import Box, Scene, Sphere, default_scene
-from .validation import default
+from .validation import as_vectors, default, flag, instance, integer, real
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +60,8 @@ DEFAULT_PORT = 7000
 START_TIMEOUT_S = 60.0
 #: How long (ms) to wait for the server to answer one command.
 REPLY_TIMEOUT_MS = 20_000
+#: The longest trail a viewer keeps, tip positions.
+MAX_TRAIL_LENGTH = 1_000_000
 #: Root of everything this module draws in the meshcat tree.
 ROOT = "/rcm_edu"
 
@@ -331,7 +333,7 @@ class Viewer:
         The eye-in-hand camera whose frustum is drawn, as :class:`rcm_edu.RCMSim` takes it;
         default ``PinholeCamera.from_spec(CameraSpec())``.
     port : int
-        First web port tried if this process has no server yet (the next free one is used and
+        First web port tried, 1024 to 65535 if this process has no server yet (the next free one is used and
         a warning logged when it is taken). Ignored when the server already runs.
     frustum_depth : float
         Depth (m) to which the frustum is drawn.
@@ -350,18 +352,15 @@ class Viewer:
     def __init__(self, params: RCMParams | None = None, scene: Scene | None = None, camera=None, *,
                  port: int = DEFAULT_PORT, frustum_depth: float = 0.12, trail_length: int = 2000):
         self.params = default(params, RCMParams, "params", "Viewer")
-        self.scene = scene if scene is not None else default_scene()
+        self.scene = default_scene() if scene is None else instance(scene, Scene, "scene", "Viewer")
+        instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", "Viewer")
         if camera is None or isinstance(camera, CameraSpec):
             camera = PinholeCamera.from_spec(camera)
-        if not isinstance(camera, PinholeCamera):
-            raise InputError(f"camera must be a PinholeCamera or CameraSpec, got {type(camera).__name__}")
         self.camera = camera
-        if not (np.isfinite(frustum_depth) and frustum_depth > 0):
-            raise InputError(f"frustum_depth must be a finite depth > 0 m, got {frustum_depth!r}")
-        if int(trail_length) != trail_length or trail_length < 2:
-            raise InputError(f"trail_length must be an integer >= 2, got {trail_length!r}")
-        self.frustum_depth = float(frustum_depth)
-        self.trail_length = int(trail_length)
+        # Port 0 would let the OS choose a port the server does not report: refused, as privileged ports are.
+        port = integer(port, "port", "Viewer", low=1024, high=65535)
+        self.frustum_depth = real(frustum_depth, "frustum_depth", "Viewer", low=0.0, low_open=True, unit="m")
+        self.trail_length = integer(trail_length, "trail_length", "Viewer", low=2, high=MAX_TRAIL_LENGTH)
         self._closed = True
         self._trail: list[np.ndarray] = []
         self._q = None
@@ -433,10 +432,8 @@ class Viewer:
         qs = self.params.check_q(trajectory)
         if qs.ndim != 2 or len(qs) < 2:
             raise InputError(f"trajectory must have shape (N, 3) with N >= 2, got shape {qs.shape}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise InputError(f"dt must be a finite time step > 0 s, got {dt!r}")
-        if int(repetitions) != repetitions or repetitions < 1:
-            raise InputError(f"repetitions must be an integer >= 1, got {repetitions!r}")
+        dt = real(dt, "dt", "Viewer.play", low=0.0, low_open=True, unit="s")
+        repetitions = integer(repetitions, "repetitions", "Viewer.play", low=1, high=10_000)
         frames = [self._moving_transforms(q) for q in qs]
         animation = meshcat.animation.Animation(default_framerate=1 / dt)
         for i, transforms in enumerate(frames):
@@ -452,10 +449,14 @@ class Viewer:
     def set_targets(self, targets) -> None:
         """Replace the drawn targets by ``targets``, a sequence of :class:`rcm_edu.scene.Box` / ``Sphere``."""
         self._check_open()
+        if isinstance(targets, (str, bytes)) or not hasattr(targets, "__iter__"):
+            raise InputTypeError(f"Viewer.set_targets: targets must be a sequence of Box or Sphere, got "
+                                 f"{type(targets).__name__}")
         targets = tuple(targets)
         for t in targets:
             if not isinstance(t, (Box, Sphere)):
-                raise InputError(f"targets must be rcm_edu.scene.Box or Sphere objects, got {type(t).__name__}")
+                raise InputTypeError(f"Viewer.set_targets: targets must be rcm_edu.scene.Box or Sphere objects, "
+                                     f"got {type(t).__name__}")
         self._vis[f"{ROOT}/targets"].delete()
         for t in targets:
             self._draw_shape(f"{ROOT}/targets/{_path_name(t.name)}", t)
@@ -464,7 +465,7 @@ class Viewer:
     def mark_point(self, p) -> None:
         """Show the clicked-point marker (an orange dot) at ``p`` (world frame, m)."""
         self._check_open()
-        p = as_vectors(p, "p")
+        p = as_vectors(p, "p", where="Viewer.mark_point")
         if p.shape != (3,):
             raise InputError(f"p must be one point of shape (3,), got shape {p.shape}")
         marker = self._vis[f"{ROOT}/marker"]
@@ -495,8 +496,10 @@ class Viewer:
         from IPython.display import HTML, IFrame
 
         self._check_open()
+        height = integer(height, "height", "Viewer.cell", low=1, high=10_000, unit="px")
         if static is None:
             static = behind_a_hub()
+        static = flag(static, "static", "Viewer.cell")
         if static:
             page = html.escape(self.static_html(), quote=True)
             frame = f'<iframe srcdoc="{page}" style="width: 100%; height: {int(height)}px; border: 0"></iframe>'
@@ -513,7 +516,7 @@ class Viewer:
 
     def save_html(self, path) -> Path:
         """Write :meth:`static_html` to ``path``; returns the path."""
-        path = Path(path)
+        path = Path(instance(path, (str, os.PathLike), "path", "Viewer.save_html"))
         path.write_text(self.static_html(), encoding="utf-8")
         return path
 
@@ -539,7 +542,7 @@ class Viewer:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise RuntimeError("this Viewer is closed; create a new one")
+            raise ClosedError("this Viewer is closed; create a new one")
 
     def _check_pose(self, q) -> np.ndarray:
         q = self.params.check_q(q)
