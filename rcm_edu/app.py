@@ -626,6 +626,8 @@ class ClickApp:
     def _crashed(self, exc: Exception) -> ClickResult:
         """The result of a motion stopped by ``exc``: the robot held where it is, unless its sim is gone."""
         message = f"the move stopped on an error: {type(exc).__name__}: {exc}"
+        if self.sim.closed:  # PyBullet's own error then says "Not connected to physics server"
+            return ClickResult(False, "the move stopped: the app's RCMSim was closed during the motion; make a new app")
         try:
             self.sim.hold()
             return ClickResult(False, message, q=self.sim.q, tip=self.sim.tip_position())

@@ -27,6 +27,7 @@ from .params import CameraSpec
 from .validation import (
     as_poses,
     as_vectors,
+    broadcast_shape,
     check_clip_planes,
     check_finite,
     check_image_size,
@@ -210,7 +211,9 @@ class PinholeCamera:
         >>> PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5).pixel_to_image(819.5, 239.5)
         array([1., 0.])
         """
-        u, v = np.broadcast_arrays(check_finite(u, "u"), check_finite(v, "v"))
+        u, v = check_finite(u, "u"), check_finite(v, "v")
+        broadcast_shape({"u": u.shape, "v": v.shape}, "PinholeCamera.pixel_to_image")
+        u, v = np.broadcast_arrays(u, v)
         return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy], axis=-1)
 
     def pixel_to_camera(self, u, v, depth) -> np.ndarray:
@@ -256,6 +259,7 @@ class PinholeCamera:
     def contains(self, u, v) -> np.ndarray:
         """Whether ``(u, v)`` lies on the image: within half a pixel of a pixel centre."""
         u, v = real_array(u, "u", "PinholeCamera.contains"), real_array(v, "v", "PinholeCamera.contains")
+        broadcast_shape({"u": u.shape, "v": v.shape}, "PinholeCamera.contains")
         return (u >= -0.5) & (u < self.width - 0.5) & (v >= -0.5) & (v < self.height - 0.5)
 
 
@@ -274,6 +278,7 @@ def image_to_camera(xy, depth) -> np.ndarray:
     if behind.any():
         index, where = _first(behind, "depth")
         raise InputError(f"depth must be > 0 m (in front of the camera); {where} is {float(z[index])!r} m")
+    broadcast_shape({"depth": z.shape, "xy[..., 0]": xy.shape[:-1]}, "image_to_camera")
     z, x, y = np.broadcast_arrays(z, xy[..., 0], xy[..., 1])
     return np.stack([x * z, y * z, z], axis=-1)
 
@@ -287,6 +292,7 @@ def camera_to_world(p_cam, T_world_cam) -> np.ndarray:
     """
     p = as_vectors(p_cam, "p_cam")
     T = as_poses(T_world_cam, "T_world_cam")
+    broadcast_shape({"p_cam[..., 0]": p.shape[:-1], "T_world_cam[..., 0, 0]": T.shape[:-2]}, "camera_to_world")
     return np.einsum("...ij,...j->...i", T[..., :3, :3], p) + T[..., :3, 3]
 
 
@@ -299,6 +305,7 @@ def world_to_camera(p_world, T_world_cam) -> np.ndarray:
     """
     p = as_vectors(p_world, "p_world")
     T = as_poses(T_world_cam, "T_world_cam")
+    broadcast_shape({"p_world[..., 0]": p.shape[:-1], "T_world_cam[..., 0, 0]": T.shape[:-2]}, "world_to_camera")
     R, t = T[..., :3, :3], T[..., :3, 3]
     return np.einsum("...ji,...j->...i", R, p - t)
 

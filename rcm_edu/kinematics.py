@@ -125,7 +125,8 @@ the needle reaches 0.050 to 0.450 m (0.050 m too far)
     """
     params = default(params, RCMParams, "params", "ik")
     p = as_vectors(p, "p", where="ik")
-    q = _generated.ik(p[..., 0], p[..., 1], p[..., 2], params.l1)
+    with np.errstate(over="ignore", invalid="ignore"):  # a target ~1e155 m away: d = inf, unreachable below
+        q = _generated.ik(p[..., 0], p[..., 1], p[..., 2], params.l1)
     theta1, theta2, d = q[..., 0], q[..., 1], q[..., 2]
     singular = np.hypot(p[..., 0], p[..., 1]) < SINGULAR_RADIUS
     if q_ref is None:

@@ -34,6 +34,7 @@ from .robot import JOINT_NAMES, LINK_NAMES, urdf
 from .scene import Box, Scene, Sphere, default_scene
 from .validation import (
     as_vectors,
+    broadcast_shape,
     check_finite,
     choice,
     default,
@@ -83,17 +84,20 @@ class Frame:
     def __post_init__(self):
         cam = self.camera
         if not isinstance(cam, PinholeCamera):
-            raise InputError(f"Frame.camera must be a PinholeCamera, got {type(cam).__name__}")
+            raise InputTypeError(f"Frame.camera must be a PinholeCamera, got {type(cam).__name__}")
         shapes = {"rgb": (cam.height, cam.width, 3), "depth": (cam.height, cam.width),
                   "seg": (cam.height, cam.width), "T_world_cam": (4, 4), "q": (3,)}
         for name, shape in shapes.items():
-            value = np.array(getattr(self, name))  # a copy: the caller's arrays stay writeable
             if name in ("rgb", "seg"):
+                try:
+                    value = np.array(getattr(self, name))  # a copy: the caller's arrays stay writeable
+                except (TypeError, ValueError):
+                    value = np.array(None)
                 if value.dtype.kind not in "iu":
                     raise InputTypeError(f"Frame.{name} must be an integer array (uint8 colours, body ids), "
                                          f"got dtype {value.dtype}")
             else:
-                value = check_finite(value, name, "Frame")
+                value = np.array(check_finite(getattr(self, name), name, "Frame"))
             if value.shape != shape:
                 raise InputError(f"Frame.{name} must have shape {shape} for this camera, got {value.shape}")
             value.flags.writeable = False  # a frame is a record of what was seen
@@ -121,7 +125,9 @@ class Frame:
         rcm_edu.errors.NoSurfaceError: pixel (80, 90) is outside the 160x90 image
         """
         where = "Frame.pixel_to_world"
-        u, v = np.broadcast_arrays(real_array(u, "u", where), real_array(v, "v", where))
+        u, v = real_array(u, "u", where), real_array(v, "v", where)
+        broadcast_shape({"u": u.shape, "v": v.shape}, where)
+        u, v = np.broadcast_arrays(u, v)
         finite = np.isfinite(u) & np.isfinite(v)
         inside = finite & self.camera.contains(np.where(finite, u, 0), np.where(finite, v, 0))
         iu = np.rint(np.where(inside, u, 0)).astype(int)

@@ -176,6 +176,8 @@ def real_array(x, name: str, where: str = "") -> np.ndarray:
     except (TypeError, ValueError) as exc:  # ragged nesting, an object numpy cannot read
         raise InputError(f"{_at(where)}{name} must be an array of real numbers of one shape; {exc}") from None
     kind = arr.dtype.kind
+    if kind in "iuf" and isinstance(x, (list, tuple)) and _holds_a_bool(x):  # [True, 0.5, 0.0] reads as floats
+        raise InputTypeError(f"{_at(where)}{name} must hold real numbers, got a bool in {describe(x)}")
     if kind == "O":
         bad = [v for v in arr.flat if not is_real(v)][:1]
         if bad:
@@ -188,6 +190,11 @@ def real_array(x, name: str, where: str = "") -> np.ndarray:
         return arr.astype(float, copy=False)
     what = {"b": "bools", "c": "complex values", "U": "strings", "S": "bytes"}.get(kind, f"{arr.dtype} values")
     raise InputTypeError(f"{_at(where)}{name} must hold real numbers, got {what} (dtype {arr.dtype})")
+
+
+def _holds_a_bool(x) -> bool:
+    """Whether a nested list or tuple holds a bool anywhere (numpy would read it as 0 or 1)."""
+    return any(isinstance(v, (bool, np.bool_)) or (isinstance(v, (list, tuple)) and _holds_a_bool(v)) for v in x)
 
 
 def check_finite(x, name: str, where: str = "") -> np.ndarray:
@@ -245,6 +252,21 @@ def as_poses(T, name: str, where: str = "") -> np.ndarray:
     return check_finite(arr, name, where)
 
 
+def broadcast_shape(shapes: dict[str, tuple[int, ...]], where: str = "") -> tuple[int, ...]:
+    """The shape the arrays of ``shapes`` (name -> shape) broadcast to, or :class:`InputError` naming them.
+
+    >>> broadcast_shape({"u": (2,), "v": (3,)}, "PinholeCamera.pixel_to_image")
+    Traceback (most recent call last):
+    ...
+    rcm_edu.errors.InputError: PinholeCamera.pixel_to_image: u of shape (2,) and v of shape (3,) do not broadcast
+    """
+    try:
+        return np.broadcast_shapes(*shapes.values())
+    except ValueError:
+        shown = " and ".join(f"{name} of shape {shape}" for name, shape in shapes.items())
+        raise InputError(f"{_at(where)}{shown} do not broadcast") from None
+
+
 def check_image_size(width, height, owner: str) -> tuple[int, int]:
     """``(width, height)`` in pixels, or raise: positive integers, at most :data:`MAX_IMAGE_SIDE` a side and
     :data:`MAX_IMAGE_PIXELS` in all. Checked before anything is allocated.
@@ -289,8 +311,12 @@ def check_clip_planes(near, far, owner: str) -> tuple[float, float]:
     for name, value in (("near", near), ("far", far)):
         if not is_real(value):
             raise InputTypeError(f"{owner} needs real clipping planes (m): {name} is {describe(value)}")
-    if not (math.isfinite(near) and math.isfinite(far) and 0 < near < far):
+    try:
+        near_m, far_m = float(near), float(far)
+    except OverflowError:
+        near_m = far_m = math.inf
+    if not (math.isfinite(near_m) and math.isfinite(far_m) and 0 < near_m < far_m):
         raise InputError(
             f"{owner} needs finite clipping planes 0 < near < far, got near={near!r} m, far={far!r} m"
         )
-    return float(near), float(far)
+    return near_m, far_m

@@ -429,7 +429,7 @@ class Viewer:
         trajectory's end, the trail gaining its whole tip path.
         """
         self._check_open()
-        qs = self.params.check_q(trajectory)
+        qs = self.params.check_q(trajectory, name="trajectory")
         if qs.ndim != 2 or len(qs) < 2:
             raise InputError(f"trajectory must have shape (N, 3) with N >= 2, got shape {qs.shape}")
         dt = real(dt, "dt", "Viewer.play", low=0.0, low_open=True, unit="s")
