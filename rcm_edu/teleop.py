@@ -65,7 +65,7 @@ from .errors import ClosedError, InputError, InputTypeError
 from .kinematics import axis_distance_to_remote_centre, camera_pose, jacobian, tip_position
 from .params import CameraSpec, RCMParams
 from .sim import CONTROL_TIME_STEP, RCMSim
-from .validation import as_poses, as_vector, as_vectors, check_finite, instance, real
+from .validation import as_poses, as_vector, as_vectors, check_finite, instance, is_real, real
 
 #: Radial dead zone of a stick: deflections below this (of full scale) count as released.
 DEAD_ZONE = 0.15
@@ -223,13 +223,15 @@ def damping(sigma_min: float, threshold: float = DAMPING_THRESHOLD, max_damping:
 
     The schedule (Nakamura and Hanafusa; Maciejewski and Klein): ``lambda^2 = (1 - (sigma_min /
     threshold)^2) max_damping^2`` below the threshold, 0 above it. Continuous, ``max_damping`` at the
-    singular pose, and zero wherever the plain inverse is well conditioned.
+    singular pose, and zero wherever the plain inverse is well conditioned. ``threshold = math.inf``
+    damps every pose with ``max_damping``.
 
     >>> damping(0.1), damping(0.0), round(damping(0.01), 5)
     (0.0, 0.02, 0.01732)
     """
     sigma_min = real(sigma_min, "sigma_min", "damping", low=0.0, unit="m/rad")
-    threshold = real(threshold, "threshold", "damping", low=0.0, low_open=True, unit="m/rad")
+    if not (is_real(threshold) and threshold == math.inf):  # inf: always damped, with max_damping at any pose
+        threshold = real(threshold, "threshold", "damping", low=0.0, low_open=True, unit="m/rad")
     max_damping = real(max_damping, "max_damping", "damping", low=0.0, unit="m/rad")
     if sigma_min >= threshold:
         return 0.0

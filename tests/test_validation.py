@@ -283,7 +283,7 @@ CASES = [
      lambda w, x: camera_velocity([1.0, 0.0, 0.0], x, 0.02)),
     ("camera_velocity(speed)", "speed", BAD_REAL + [-0.01], lambda w, x: camera_velocity([1.0, 0.0, 0.0], T_HOME, x)),
     ("damping(sigma_min)", "sigma_min", BAD_REAL + [-0.01], lambda w, x: damping(x)),
-    ("damping(threshold)", "threshold", BAD_POSITIVE, lambda w, x: damping(0.01, x)),
+    ("damping(threshold)", "threshold", [v for v in BAD_POSITIVE if v is not INF], lambda w, x: damping(0.01, x)),
     ("pd_gains(wn)", "wn", ["30", None, 1j, NAN, INF, [INF]], lambda w, x: control.pd_gains(1.0, x, 1.0)),
     ("pd_gains(zeta)", "zeta", ["1", None, 1j, NAN, INF], lambda w, x: control.pd_gains(1.0, 30.0, x)),
     ("pd_gains(inertia)", "inertia", ["1", None, 1j, NAN, INF, -1.0], lambda w, x: control.pd_gains(x, 30.0, 1.0)),
