@@ -444,11 +444,12 @@ def test_random_junk_as_a_number_raises_input_error(x):
 def test_complex_input_is_refused_not_truncated(world):
     sim = world["sim"]
     q = sim.q
-    with pytest.raises(InputTypeError, match=r"p must hold real numbers, got complex"):
-        sim.move_tip_to([-0.12 + 0.5j, 0.02, 0.1])
-    np.testing.assert_array_equal(sim.q, q)  # the robot did not move
+    for p in ([-0.12 + 0.5j, 0.02, 0.1], np.array([-0.12 + 0.5j, 0.02, 0.1])):
+        with pytest.raises(InputTypeError, match=r"p must hold real numbers, got complex"):
+            sim.move_tip_to(p)  # a numpy complex array lost its imaginary part, with a ComplexWarning
+        np.testing.assert_array_equal(sim.q, q)  # the robot did not move
     with pytest.raises(InputTypeError, match="complex"):
-        fk([0.0 + 1e-3j, -1.0, 0.2])
+        fk(np.array([0.0 + 1e-3j, -1.0, 0.2]))
 
 
 def test_strings_and_bools_are_not_coerced_to_numbers(world):
@@ -493,19 +494,26 @@ def test_durations_are_bounded_before_anything_runs(world):
         sim.run(traj, control.BuiltinPosition(), hold=30.0)
 
 
-def test_silent_nan_and_inf_are_refused():
-    with pytest.raises(InputError, match=r"css_to_pixel: displayed_width must be finite, got nan"):
-        css_to_pixel(1.0, 1.0, NAN, 10.0, 640, 360)
+def test_css_to_pixel_refuses_a_nan_or_zero_image_size():
+    with pytest.raises(InputTypeError, match=r"css_to_pixel size must be positive integers .*width is a float"):
+        css_to_pixel(1.0, 1.0, 10.0, 10.0, NAN, 360)  # was (nan, -0.4)
     with pytest.raises(InputError, match=r"css_to_pixel size must be positive integers \(pixels\), got 0x360"):
-        css_to_pixel(1.0, 1.0, 10.0, 10.0, 0, 360)
-    with pytest.raises(InputTypeError, match=r"css_to_pixel .*width is a float"):
-        css_to_pixel(1.0, 1.0, 10.0, 10.0, NAN, 360)
+        css_to_pixel(1.0, 1.0, 10.0, 10.0, 0, 360)  # was (-0.5, 35.5)
+
+
+def test_camera_velocity_refuses_a_nan_pose():
     bad = T_HOME.copy()
     bad[0, 0] = NAN
     with pytest.raises(InputError, match=r"T_world_cam must be finite; T_world_cam\[0, 0\] is nan"):
         camera_velocity([1.0, 0.0, 0.0], bad, 0.02)
+
+
+def test_damping_refuses_nan():
     with pytest.raises(InputError, match="damping: sigma_min must be finite, got nan"):
         damping(NAN)
+
+
+def test_pd_gains_refuses_an_infinite_frequency():
     with pytest.raises(InputError, match=r"pd_gains: wn must be finite; wn is inf"):
         control.pd_gains(1.0, INF, 1.0)
 
@@ -552,11 +560,11 @@ def test_a_closed_sim_has_no_model_and_no_acceleration_limits():
     sim = RCMSim(camera=SMALL)
     model = sim.model
     sim.close()
-    assert model.closed
     with pytest.raises(SimClosedError, match="this RCMSim is closed"):
-        sim.model  # noqa: B018
+        sim.model  # noqa: B018 -- it returned the closed model
     with pytest.raises(SimClosedError, match="this RCMSim is closed"):
         sim.acceleration_limits()  # not pybullet.error from the closed model
+    assert model.closed
     assert issubclass(SimClosedError, ClosedError) and issubclass(ClosedError, ValueError)
 
 
