@@ -25,8 +25,8 @@ import numpy as np
 
 from .errors import InputError, UnreachableError
 from .kinematics import ik, jacobian, tip_position
-from .params import RCMParams, as_vectors
-from .validation import check_finite, default, instance, real, real_array
+from .params import RCMParams
+from .validation import as_vectors, check_finite, default, instance, real, real_array
 
 # --------------------------------------------------------------------------------------------
 # 1. Actuators

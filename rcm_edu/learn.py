@@ -32,8 +32,8 @@ from threadpoolctl import threadpool_limits
 
 from .errors import InputError, InputTypeError, TrainingDataError
 from .kinematics import tip_position
-from .params import RCMParams, as_vectors
-from .validation import default, describe, flag, integer, real
+from .params import RCMParams
+from .validation import as_vectors, default, describe, flag, integer, real
 
 #: The documented accuracy of :class:`LearnedIK` with its default settings, trained on the
 #: training part of ``sample_workspace(20_000, seed=0).split(0.2, seed=0)``: the median
