@@ -317,7 +317,8 @@ NO_ARGUMENT = {
     "RCMSim": {"render", "tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
                "model", "client", "move_tip_steps", "run_steps"},
     "RobotModel": {"close", "closed", "client"},
-    "Viewer": {"clear_mark", "clear_trail", "static_html", "close", "port_note", "url", "server_pid", "q", "trail"},
+    "Viewer": {"clear_mark", "clear_trail", "static_html", "close", "port_note", "url", "server_pid", "q", "trail",
+               "offline"},
     "Frame": {"surface", "pixel_to_world"},
     "PinholeCamera": {"K", "fov_x_deg", "fov_y_deg", "projection_matrix", "pixel_grid", "pixel_to_camera"},
 }
