@@ -858,7 +858,9 @@ class ClickApp:
         if self._closed:
             raise ClosedError(f"ClickApp.{method}: this ClickApp is closed: make a new one")
         if self.sim.closed:
-            raise ClosedError(f"ClickApp.{method}: the app's RCMSim is closed: make a new app (or give it an open sim)")
+            message = f"ClickApp.{method}: the app's RCMSim is closed: make a new app (or give it an open sim)"
+            self._set_message(message)  # a button or a click in the page raises into the kernel's log: say it here
+            raise ClosedError(message)
 
     def _show_view_off(self) -> None:
         """Replace the 3-D view by a note, once, when its server is found dead (clicks carry on)."""

@@ -70,7 +70,7 @@ from .errors import ClosedError, InputError, InputTypeError
 from .kinematics import axis_distance_to_remote_centre, camera_pose, jacobian, tip_position
 from .params import CameraSpec, RCMParams
 from .sim import CONTROL_TIME_STEP, RCMSim
-from .validation import as_poses, as_vector, as_vectors, check_finite, instance, is_real, real
+from .validation import as_poses, as_vector, as_vectors, check_finite, describe, instance, is_real, real
 
 #: Radial dead zone of a stick: deflections below this (of full scale) count as released.
 DEAD_ZONE = 0.15
@@ -931,6 +931,9 @@ def attach(app, **kwargs) -> Teleop:
     ``app`` needs ``sim``, ``viewer``, ``busy``, ``refresh()`` and a ``widget`` (a Box) to append the
     panel to; ``kwargs`` go to :class:`Teleop`. Returns the teleop.
     """
+    missing = [name for name in ("sim", "viewer", "busy", "refresh", "widget") if not hasattr(app, name)]
+    if missing:
+        raise InputTypeError(f"attach: app must be a rcm_edu.ClickApp, got {describe(app)} (no {', '.join(missing)})")
     rendered = [-math.inf]
 
     def blocked() -> str | None:

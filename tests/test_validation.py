@@ -12,6 +12,7 @@ the pure functions. One sim, app, teleop and viewer serve the whole module.
 """
 
 import asyncio
+import html
 import inspect
 import math
 
@@ -45,7 +46,7 @@ from rcm_edu import (
 )
 from rcm_edu.app import centre_pixel, css_to_pixel
 from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError
-from rcm_edu.teleop import camera_velocity, damping
+from rcm_edu.teleop import attach, camera_velocity, damping
 
 P = RCMParams()
 HOME = list(P.home)
@@ -278,6 +279,7 @@ CASES = [
     ("Teleop.step(dt)", "dt", optional(BAD_POSITIVE), lambda w, x: w["teleop"].step(x)),
     ("Teleop.on_motion(callback)", "callback", ["x", 1, None], lambda w, x: w["teleop"].on_motion(x)),
     ("Teleop.sim", "sim", BAD_OBJECT + [None], lambda w, x: setattr(w["teleop"], "sim", x)),
+    ("attach(app)", "app", ["x", None, 1], lambda w, x: attach(x)),
     ("camera_velocity(u)", "u", BAD_VECTOR, lambda w, x: camera_velocity(x, T_HOME, 0.02)),
     ("camera_velocity(T_world_cam)", "T_world_cam", BAD_POSE + [np.stack([T_HOME] * 2)],
      lambda w, x: camera_velocity([1.0, 0.0, 0.0], x, 0.02)),
@@ -629,6 +631,7 @@ def test_an_app_whose_sim_was_closed_raises_the_closed_error_and_is_not_left_bus
     with pytest.raises(ClosedError, match="the app's RCMSim is closed"):
         app.click(u, v)
     assert not app.busy
+    assert "the app's RCMSim is closed" in html.unescape(app.status.value)  # the page says why nothing happens
     with pytest.raises(ClosedError):
         app.home()
     assert not app.busy
