@@ -187,6 +187,5 @@ def _check_reachable(p, theta1, theta2, d, params: RCMParams) -> None:
             value=v, low=low, high=high, miss=miss, way=way, deg=np.degrees(v), low_deg=np.degrees(low),
             high_deg=np.degrees(high), miss_deg=np.degrees(miss),
         )
-        raise UnreachableError(
-            f"target ({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m{where} {reason}{more}"
-        )
+        shown = ", ".join(f"{x:.3f}" if abs(x) < 1e6 else f"{x:.3g}" for x in target)  # 1e+300, not 301 digits
+        raise UnreachableError(f"target ({shown}) m{where} {reason}{more}")

@@ -45,7 +45,7 @@ from rcm_edu import (
     validation,
 )
 from rcm_edu.app import centre_pixel, css_to_pixel
-from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError
+from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError, UnreachableError
 from rcm_edu.teleop import attach, camera_velocity, damping
 
 P = RCMParams()
@@ -464,6 +464,11 @@ def test_strings_and_bools_are_not_coerced_to_numbers(world):
         world["sim"].move_tip_to(TARGET, duration="1")
     with pytest.raises(InputTypeError, match="l1 must be a real number, got bool True"):
         RCMParams(l1=True)
+
+
+def test_a_huge_target_is_unreachable_not_an_overflow():
+    with pytest.raises(UnreachableError, match=r"target \(1e\+300, 0.000, 0.000\) m is inf m from the remote centre"):
+        ik([1e300, 0.0, 0.0])  # was numpy's RuntimeWarning "overflow encountered in square"
 
 
 def test_a_float_is_not_an_image_size():
