@@ -334,18 +334,15 @@ class RCMSim:
         return np.array([s[1] for s in states])
 
     def link_pose(self, link: int) -> np.ndarray:
-        """``W_link T`` (4x4) of a robot link's URDF frame, as PyBullet computes it now."""
+        """``W_link T`` (4x4) of a robot link's URDF frame, as PyBullet computes it now (``link`` a joint index,
+        0 to the robot's number of joints - 1; the fixed base has no link frame here)."""
         cid = self.client
-        link = integer(link, "link", "RCMSim.link_pose", low=-1,
+        link = integer(link, "link", "RCMSim.link_pose", low=0,
                        high=pybullet.getNumJoints(self.robot_id, physicsClientId=cid) - 1)
-        if link == -1:  # the base: PyBullet's getLinkState has no link -1
-            position, orientation = pybullet.getBasePositionAndOrientation(self.robot_id, physicsClientId=cid)
-        else:
-            state = pybullet.getLinkState(self.robot_id, link, computeForwardKinematics=True, physicsClientId=cid)
-            position, orientation = state[4], state[5]
+        state = pybullet.getLinkState(self.robot_id, link, computeForwardKinematics=True, physicsClientId=cid)
         T = np.eye(4)
-        T[:3, :3] = np.reshape(pybullet.getMatrixFromQuaternion(orientation), (3, 3))
-        T[:3, 3] = position
+        T[:3, :3] = np.reshape(pybullet.getMatrixFromQuaternion(state[5]), (3, 3))
+        T[:3, 3] = state[4]
         return T
 
     def tip_position(self) -> np.ndarray:

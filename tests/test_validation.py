@@ -210,7 +210,7 @@ CASES = [
     ("RCMSim(scene)", "scene", BAD_OBJECT, lambda w, x: RCMSim(camera=SMALL, scene=x)),
     ("RCMSim.reset(q)", "q", BAD_VECTOR, lambda w, x: w["sim"].reset(x)),
     ("RCMSim.hold(q)", "q", optional(BAD_VECTOR), lambda w, x: w["sim"].hold(x)),
-    ("RCMSim.link_pose(link)", "link", BAD_INT + [-2, 99], lambda w, x: w["sim"].link_pose(x)),
+    ("RCMSim.link_pose(link)", "link", BAD_INT + [-1, -2, 99], lambda w, x: w["sim"].link_pose(x)),
     ("RCMSim.set_robot_collisions(enabled)", "enabled", [1, "yes", None],
      lambda w, x: w["sim"].set_robot_collisions(x)),
     ("RCMSim.scene_hit(start)", "start", BAD_VECTOR, lambda w, x: w["sim"].scene_hit(x, [0.0, 0.0, -0.1])),
