@@ -314,7 +314,8 @@ CASES = [
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.
 NO_ARGUMENT = {
-    "ClickApp": {"click", "home", "refresh", "close", "busy"},  # click's (u, v) are refused as results: see below
+    # click's (u, v) are refused as results: see below
+    "ClickApp": {"click", "home", "refresh", "close", "busy", "look_from_home", "home_view"},
     "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving"},
     "RCMSim": {"render", "tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
                "model", "client", "move_tip_steps", "run_steps"},
