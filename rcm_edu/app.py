@@ -665,7 +665,7 @@ class ClickApp:
         except OverflowError:
             raise _Refused(f"pixel (u, v) = ({u}, {v}) is far outside the image: click on the picture") from None
         if not np.isfinite(pixel).all():
-            raise _Refused(f"pixel ({u}, {v}) is not finite: click on the picture")
+            raise _Refused(f"pixel (u, v) = ({u}, {v}) is not finite: click on the picture")
         known["pixel"] = pixel
         if not frame.camera.contains(*pixel):
             raise _Refused(f"pixel ({pixel[0]:g}, {pixel[1]:g}) is outside the "

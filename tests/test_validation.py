@@ -15,6 +15,7 @@ import asyncio
 import html
 import inspect
 import math
+import re
 
 import numpy as np
 import pytest
@@ -327,12 +328,28 @@ NO_ARGUMENT = {
 }
 
 
+def names(message: str, name: str) -> bool:
+    """Whether ``message`` names the argument ``name`` where an argument stands, not inside a word or a sentence.
+
+    ``name in message`` cannot fail for a short name: ``a`` is in "must be a real number", ``b`` in
+    ``b'1'``. Here ``name`` stands alone (optionally as ``Class.name``) and is followed by what a
+    message says of an argument: ``=``, ``<``, an index, ``must``, ``is``, ``holds``, ``,`` ...
+
+    >>> names("RCMParams: a must be a real number", "a"), names("RCMParams: b must be a real number", "a")
+    (True, False)
+    >>> names("RCMParams.d_limits[0] must be > 0 m", "d_limits"), names("dt_max = 2 s", "dt")
+    (True, False)
+    """
+    after = r"(?=\[| ?[=<]|[,:]| \(| (?:must|is|holds|has|of|and)\b|$)"
+    return re.search(rf"(?<![\w.])(?:[A-Z]\w*\.)?{re.escape(name)}{after}", message) is not None
+
+
 def _outcome(world, name, value, call) -> str | None:
     """None when ``call(world, value)`` raised the package's error naming ``name``; else what went wrong."""
     try:
         result = call(world, value)
     except InputError as exc:
-        if name not in str(exc):
+        if not names(str(exc), name):
             return f"{value!r}: the message does not name {name!r}: {exc}"
         if isinstance(exc, InputTypeError) and not isinstance(exc, TypeError):
             return f"{value!r}: InputTypeError is not a TypeError"
@@ -371,7 +388,7 @@ def test_a_bad_click_is_refused_naming_u_and_v_and_nothing_moves(world, u):
     app = world["app"]
     q = app.sim.q
     result = app.click(u, 45)
-    assert not result.ok and "u" in result.message and not app.busy, result.message
+    assert not result.ok and re.search(r"\bu = |\(u, v\) = ", result.message) and not app.busy, result.message
     np.testing.assert_array_equal(app.sim.q, q)
 
 
@@ -412,7 +429,7 @@ def test_random_junk_in_the_kinematics_raises_input_error_naming_the_argument(x)
         try:
             call(x)
         except InputError as exc:
-            assert name in str(exc)
+            assert names(str(exc), name), exc
             assert not _is_valid_vector(x) or "outside" in str(exc) or "front" in str(exc), exc
         except ValueError as exc:  # UnreachableError, JointLimitError: a valid vector out of the workspace
             assert _is_valid_vector(x), f"{type(exc).__name__} for invalid {x!r}: {exc}"
@@ -434,7 +451,7 @@ def test_random_junk_as_a_number_raises_input_error(x):
         try:
             out = call(x)
         except InputError as exc:
-            assert name in str(exc)
+            assert names(str(exc), name), exc
             assert not valid(x), f"{x!r} refused for {name}: {exc}"
         else:
             assert valid(x), f"{x!r} was accepted for {name}"
