@@ -18,9 +18,10 @@ rounding level when
 A printed number is a bound, not a measurement, and passes when it
 
 - equals a numeric literal of its own cell's source (``print(f"... < {1e-12}")``, ``tol = 1e-9``);
-- follows a comparison sign (``< 1e-12 m: True``, ``≤ 5e-13``);
-- is a power of ten written with one significant digit (``within 1e-12``: the tolerances the
-  package's exercise checkers print).
+- follows a comparison sign or "within" (``< 1e-12 m: True``, ``≤ 5e-13``, ``within 1e-12``: the
+  tolerances the package's exercise checkers print).
+
+A one-digit power of ten is no bound by its looks: a residual printed with ``:.0e`` reads ``1e-16``.
 
 Cells marked ``# NBVAL_IGNORE_OUTPUT`` are scanned too: their stored output is what a student reads.
 Each such marker stands alone on its line (nbval reads nothing else as the marker) and the comment
@@ -45,7 +46,7 @@ SANITIZE_FILE = ROOT / "notebooks" / "nbval_sanitize.cfg"
 ROUNDING_LEVEL = 1e-10
 FLOAT32_NOISE_LEVEL = 1e-6
 NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\d.])")  # units may follow: 8e-8m
-BOUND_SIGN = re.compile(r"(?:<|>|<=|>=|≤|≥)\s*$")
+BOUND_SIGN = re.compile(r"(?:<|>|<=|>=|≤|≥|\bwithin)\s*$")
 IGNORE_MARKER = re.compile(r"#\s*NBVAL_IGNORE_OUTPUT(?P<rest>.*)")
 REASON = re.compile(r"^\s*#\s*\S")
 
@@ -67,11 +68,6 @@ def significant_digits(number: str) -> int:
     """How many significant digits a printed number shows: ``"8.1e-08"`` -> 2, ``"0.00035"`` -> 2."""
     mantissa = re.split(r"[eE]", number.lstrip("+-"))[0].replace(".", "")
     return len(mantissa.lstrip("0")) or 1
-
-
-def is_power_of_ten(number: str) -> bool:
-    """True for a one-digit power of ten such as ``1e-12`` or ``0.001``: the way tolerances are printed."""
-    return significant_digits(number) == 1 and re.split(r"[eE]", number.lstrip("+-"))[0].strip("0.") == "1"
 
 
 def is_rounding_level(number: str) -> bool:
@@ -112,7 +108,7 @@ def rounding_noise(path: Path) -> list[Finding]:
         for line in "\n".join(output_texts(cell)).splitlines():
             for match in NUMBER.finditer(line):
                 number = match.group()
-                if not is_rounding_level(number) or float(number) in literals or is_power_of_ten(number):
+                if not is_rounding_level(number) or float(number) in literals:
                     continue
                 if BOUND_SIGN.search(line[: match.start()]):
                     continue
@@ -157,9 +153,9 @@ def test_every_ignored_output_says_why(path):
 
 
 def test_the_scanner_flags_the_noise_of_its_fixture():
-    """The fixture prints noise in cells 1 and 2 and bounds in cells 3 to 5 (see its markdown)."""
+    """The fixture prints noise in cells 1, 2 and 9 and bounds in cells 3 to 5 (see its markdown)."""
     found = [(finding.cell, finding.number) for finding in rounding_noise(FIXTURE)]
-    assert found == [(1, "1.1e-16"), (2, "9.5e-08")]
+    assert found == [(1, "1.1e-16"), (2, "9.5e-08"), (9, "1e-16")]
     assert str(rounding_noise(FIXTURE)[0]) == "tests/fixtures/noise.ipynb cell 1: '1.1e-16' in 'e centre: 1.1e-16 m'"
 
 
