@@ -1,15 +1,10 @@
 """What scripts/execute_notebooks.py strips before a notebook is committed: nothing that only lives with the kernel."""
 
-import importlib.util
-from pathlib import Path
-
 import nbformat
 import pytest
+from project_scripts import script
 
-SCRIPT = Path(__file__).parent.parent / "scripts" / "execute_notebooks.py"
-spec = importlib.util.spec_from_file_location("execute_notebooks", SCRIPT)
-execute_notebooks = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(execute_notebooks)
+execute_notebooks = script("execute_notebooks")
 
 WIDGET = {"output_type": "execute_result", "execution_count": 1, "metadata": {},
           "data": {"application/vnd.jupyter.widget-view+json": {"model_id": "abc", "version_major": 2,

@@ -24,7 +24,8 @@ A printed number is a bound, not a measurement, and passes when it
 A one-digit power of ten is no bound by its looks: a residual printed with ``:.0e`` reads ``1e-16``.
 
 Cells marked ``# NBVAL_IGNORE_OUTPUT`` are scanned too: their stored output is what a student reads.
-Each such marker stands alone on its line (nbval reads nothing else as the marker) and the comment
+Each such marker stands alone on its line (nbval reads nothing else as the marker: which lines are
+markers is nbval's own reader's answer, through ``scripts/execute_notebooks.py``) and the comment
 line after it says why the output is not compared.
 """
 
@@ -37,6 +38,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from project_scripts import script
+
+ignores_output = script("execute_notebooks").ignores_output
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb")) + sorted((ROOT / "apps").rglob("*.ipynb"))
@@ -47,7 +51,8 @@ ROUNDING_LEVEL = 1e-10
 FLOAT32_NOISE_LEVEL = 1e-6
 NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\d.])")  # units may follow: 8e-8m
 BOUND_SIGN = re.compile(r"(?:<|>|<=|>=|≤|≥|\bwithin)\s*$")
-IGNORE_MARKER = re.compile(r"#\s*NBVAL_IGNORE_OUTPUT(?P<rest>.*)")
+#: A comment that mentions the marker: nbval's reader (``ignores_output``) says whether it is one.
+MENTIONS_MARKER = re.compile(r"#.*NBVAL_IGNORE_OUTPUT")
 REASON = re.compile(r"^\s*#\s*\S")
 
 
@@ -117,10 +122,12 @@ def rounding_noise(path: Path) -> list[Finding]:
 
 
 def markers_without_reason(path: Path) -> list[str]:
-    """Every ``# NBVAL_IGNORE_OUTPUT`` of a notebook that does not say why on the comment line after it.
+    """Every ignore marker of a notebook without a reason on the comment line after it, and every comment
+    that mentions ``NBVAL_IGNORE_OUTPUT`` but is no marker to nbval.
 
-    The marker must stand alone on its line: nbval 0.11 compares the whole comment, so
-    ``# NBVAL_IGNORE_OUTPUT: why`` is not a marker to it and the cell's output would be compared.
+    nbval's reader decides which lines are markers (``ignores_output``, line by line): a comment line
+    that is the marker alone. ``# NBVAL_IGNORE_OUTPUT: why`` or ``x = 1  # NBVAL_IGNORE_OUTPUT`` is not
+    one, and the cell's output would be compared.
     """
     name = path.relative_to(ROOT).as_posix()
     notebook = json.loads(path.read_text(encoding="utf-8"))
@@ -128,15 +135,13 @@ def markers_without_reason(path: Path) -> list[str]:
     for index, cell in enumerate(notebook["cells"]):
         lines = "".join(cell["source"]).splitlines() if cell["cell_type"] == "code" else []
         for number, line in enumerate(lines):
-            marker = IGNORE_MARKER.search(line)
-            if not marker:
-                continue
             following = lines[number + 1] if number + 1 < len(lines) else ""
-            if marker.group("rest").strip():
+            if ignores_output(line):
+                if not REASON.match(following) or MENTIONS_MARKER.search(following):
+                    bare.append(f"{name} cell {index}: '{line.strip()}' without a reason on the next line")
+            elif MENTIONS_MARKER.search(line):
                 bare.append(f"{name} cell {index}: {line.strip()!r} is no marker to nbval "
                             "(write '# NBVAL_IGNORE_OUTPUT' alone, the reason on the next line)")
-            elif not REASON.match(following) or IGNORE_MARKER.search(following):
-                bare.append(f"{name} cell {index}: '# NBVAL_IGNORE_OUTPUT' without a reason on the next line")
     return bare
 
 
@@ -164,6 +169,8 @@ def test_the_marker_check_flags_a_marker_without_reason_and_one_nbval_would_not_
         "tests/fixtures/noise.ipynb cell 6: '# NBVAL_IGNORE_OUTPUT' without a reason on the next line",
         "tests/fixtures/noise.ipynb cell 8: '# NBVAL_IGNORE_OUTPUT: a timing (nbval does not read this line as its "
         "marker)' is no marker to nbval (write '# NBVAL_IGNORE_OUTPUT' alone, the reason on the next line)",
+        "tests/fixtures/noise.ipynb cell 10: 'print(f\"trained in {4.5:.1f} s\")  # NBVAL_IGNORE_OUTPUT' is no marker "
+        "to nbval (write '# NBVAL_IGNORE_OUTPUT' alone, the reason on the next line)",
     ]
 
 

@@ -8,24 +8,17 @@ does not compare.
 """
 
 import base64
-import importlib.util
 import io
 import json
 from pathlib import Path
 
 import pytest
 from PIL import Image
+from project_scripts import script
 
 ROOT = Path(__file__).parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb")) + sorted((ROOT / "apps").glob("*.ipynb"))
 MAX_PICTURE_BYTES = 80_000
-
-
-def script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 execute_notebooks = script("execute_notebooks")
