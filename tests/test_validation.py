@@ -340,7 +340,7 @@ def names(message: str, name: str) -> bool:
     >>> names("RCMParams.d_limits[0] must be > 0 m", "d_limits"), names("dt_max = 2 s", "dt")
     (True, False)
     """
-    after = r"(?=\[| ?[=<]|[,:]| \(| (?:must|is|holds|has|of|and)\b|$)"
+    after = r"(?=\[| ?[=<]|,| \(| (?:must|is|holds|has|of|and)\b)"
     return re.search(rf"(?<![\w.])(?:[A-Z]\w*\.)?{re.escape(name)}{after}", message) is not None
 
 
