@@ -229,7 +229,8 @@ class PinholeCamera:
     def camera_to_pixel(self, p_cam) -> np.ndarray:
         """The pixel ``(u, v)`` where a point of the optical frame (m) projects, shape (..., 2).
 
-        Raises :class:`InputError` for a point on or behind the camera plane (z <= 0).
+        Raises :class:`InputError` for a point on or behind the camera plane (z <= 0), and for one so
+        close to it that its pixel is beyond the float range (``x / z`` overflows).
 
         >>> PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5).camera_to_pixel([0.2, 0.0, 0.2])
         array([819.5, 239.5])
@@ -244,7 +245,18 @@ class PinholeCamera:
                 f"{where} is not in front of the camera: z = {float(z[index]):.4f} m (must be > 0)"
                 + ("" if behind.sum() == 1 else f"; {int(behind.sum())} points are")
             )
-        return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+        with np.errstate(over="ignore"):
+            pixel = np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+        beyond = ~np.isfinite(pixel).all(axis=-1)
+        if beyond.any():
+            index = tuple(int(i) for i in np.argwhere(beyond)[0]) if beyond.ndim else ()
+            where = f"p_cam{list(index)}" if index else "p_cam"
+            raise InputError(
+                f"{where} projects outside any image: z = {float(z[index]):.3g} m "
+                f"is too close to the camera plane for x = {float(p[index][0]):.3g} m, y = {float(p[index][1]):.3g} m "
+                "(the pixel overflows the float range)"
+            )
+        return pixel
 
     def pixel_grid(self) -> tuple[np.ndarray, np.ndarray]:
         """``(u, v)`` of every pixel, each (H, W) float arrays (``u`` the column, ``v`` the row).

@@ -173,6 +173,8 @@ def test_bad_input_raises_with_a_message():
         PinholeCamera(640.5, 480, 500.0, 500.0, 320.0, 240.0)
     with pytest.raises(InputError, match=r"p_cam\[1\] is not in front of the camera: z = -0.1000 m"):
         CAM.camera_to_pixel([[0.0, 0.0, 1.0], [0.0, 0.0, -0.1]])
+    with pytest.raises(InputError, match=r"p_cam\[1\] projects outside any image: z = 1e-300 m is too close"):
+        CAM.camera_to_pixel([[0.0, 0.0, 1.0], [0.0, 1.3e7, 1e-300]])  # was inf with an overflow warning
     with pytest.raises(InputError, match=r"u must be finite; u\[1\] is nan"):
         CAM.pixel_to_camera([1.0, np.nan], [2.0, 3.0], 0.5)
     with pytest.raises(InputError, match=r"buffer must lie in \[0, 1\]; buffer\[2\] is 1.5"):
