@@ -53,6 +53,8 @@ def shows_a_live_widget(source: str) -> bool:
     (True, False)
     >>> shows_a_live_widget("viewer.cell(height=380)"), shows_a_live_widget("print(app.widget)")
     (True, False)
+    >>> shows_a_live_widget("@interact(x=(0, 1))\\ndef f(x):\\n    print(x)")
+    True
     """
     body = ast.parse(TransformerManager().transform_cell(source)).body
     if body and isinstance(body[-1], ast.Expr) and _is_live(body[-1].value):
