@@ -19,6 +19,18 @@ README = HERE.parent / "README.md"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 
 
+def machine() -> str:
+    """The CPU model and core count of this machine, for the table's header (figures differ ~2x between machines)."""
+    import os
+
+    try:
+        with open("/proc/cpuinfo") as info:
+            model = next(line.split(":", 1)[1].strip() for line in info if line.startswith("model name"))
+    except (OSError, StopIteration):
+        model = platform.processor() or platform.machine()
+    return f"{model}, {os.cpu_count()} cores"
+
+
 def main(argv: list[str]) -> None:
     names = argv or sorted(p.stem[len("bench_"):] for p in HERE.glob("bench_*.py"))
     rows = []
@@ -29,7 +41,7 @@ def main(argv: list[str]) -> None:
     import numpy
 
     header = (
-        f"Measured by `make bench` on {platform.machine()}, Python {platform.python_version()}, "
+        f"Measured by `make bench` on {platform.machine()} ({machine()}), Python {platform.python_version()}, "
         f"numpy {numpy.__version__}; {len(rows)} rows. Timings are medians; the ratio to a baseline "
         "timed in the same run is the figure to trust."
     )
