@@ -437,7 +437,8 @@ class RCMSim:
     def run(self, trajectory, controller, hold: float = 0.3, time_step: float = CONTROL_TIME_STEP,
             effort_limits=None) -> control.Response:
         """Follow ``trajectory`` under ``controller`` to its end: :meth:`run_steps` run to completion."""
-        return _run_to_end(self.run_steps(trajectory, controller, hold, time_step, effort_limits))
+        motion = self._motion(trajectory, controller, hold, time_step, effort_limits, 50, "RCMSim.run")
+        return _run_to_end(self._run_steps(*motion))
 
     def run_steps(self, trajectory, controller, hold: float = 0.3, time_step: float = CONTROL_TIME_STEP,
                   effort_limits=None, chunk: int = 50):
@@ -456,27 +457,40 @@ class RCMSim:
         sent after the last step to the next motion's first step), and its ``tau`` row repeats the
         effort of the step that led to it.
 
-        A generator, so that a caller (the click app) can render or serve events between chunks:
-        it yields the simulated time (s) every ``chunk`` physics steps, just before the step's
-        command is sent, starting at t = 0, and returns the :class:`~rcm_edu.control.Response`.
+        Returns a generator, so that a caller (the click app) can render or serve events between
+        chunks: it yields the simulated time (s) every ``chunk`` physics steps, just before the
+        step's command is sent, starting at t = 0, and returns the :class:`~rcm_edu.control.Response`.
         Closing it early stops the motion where it is (the joints then hold that pose).
 
         Bounded work: ``time_step`` lies in [1e-4, 0.01] s and the motion, ``trajectory.duration + hold``,
-        lasts at most :data:`~rcm_edu.validation.MAX_MOTION_TIME` s (:class:`~rcm_edu.errors.InputError`).
+        lasts at most :data:`~rcm_edu.validation.MAX_MOTION_TIME` s. Bad arguments raise
+        :class:`~rcm_edu.errors.InputError` here, when it is called, not at the generator's first step.
         """
-        chunk = integer(chunk, "chunk", "RCMSim.run_steps", low=1, unit="physics steps")
+        return self._run_steps(*self._motion(trajectory, controller, hold, time_step, effort_limits, chunk,
+                                             "RCMSim.run_steps"))
+
+    def _motion(self, trajectory, controller, hold, time_step, effort_limits, chunk, where: str) -> tuple:
+        """The arguments of :meth:`run_steps` checked, for :meth:`_run_steps`: errors name ``where``."""
+        self.client  # noqa: B018 -- a closed sim raises SimClosedError when called, not at the first step
+        chunk = integer(chunk, "chunk", where, low=1, unit="physics steps")
         if getattr(controller, "mode", None) not in ("torque", "position"):
-            raise InputError(f"controller must be a rcm_edu.control controller, got {type(controller).__name__}")
+            raise InputTypeError(f"{where}: controller must be a rcm_edu.control controller, got "
+                                 f"{type(controller).__name__}")
         if not callable(trajectory) or not hasattr(trajectory, "duration"):
-            raise InputError(f"trajectory must be a rcm_edu.control trajectory, got {type(trajectory).__name__}")
-        duration = motion_time(trajectory.duration, "trajectory.duration", "RCMSim.run_steps")
-        hold = motion_time(hold, "hold", "RCMSim.run_steps")
-        motion_time(duration + hold, "trajectory.duration + hold", "RCMSim.run_steps")
+            raise InputTypeError(f"{where}: trajectory must be a rcm_edu.control trajectory, got "
+                                 f"{type(trajectory).__name__}")
+        duration = motion_time(trajectory.duration, "trajectory.duration", where)
+        hold = motion_time(hold, "hold", where)
+        motion_time(duration + hold, "trajectory.duration + hold", where)
         limits = (control.effort_limits() if effort_limits is None
-                  else as_vectors(effort_limits, "effort_limits", where="RCMSim.run_steps"))
+                  else as_vectors(effort_limits, "effort_limits", where=where))
         if limits.shape != (3,) or (limits <= 0).any():
-            raise InputError(f"effort_limits must be 3 values > 0, got {limits}")
-        dt = real(time_step, "time_step", "RCMSim.run_steps", low=1e-4, high=0.01, unit="s")
+            raise InputError(f"{where}: effort_limits must be 3 values > 0, got {limits}")
+        dt = real(time_step, "time_step", where, low=1e-4, high=0.01, unit="s")
+        return trajectory, controller, hold, dt, limits, chunk
+
+    def _run_steps(self, trajectory, controller, hold: float, dt: float, limits: np.ndarray, chunk: int):
+        """The generator of :meth:`run_steps`, on checked arguments (``dt`` is the time step, s)."""
         cid, body, joints = self.client, self.robot_id, list(self.joint_indices)
         n = int(math.ceil((trajectory.duration + hold) / dt - 1e-9))
         t = dt * np.arange(n + 1)
@@ -547,7 +561,8 @@ class RCMSim:
     def move_tip_to(self, p, controller=None, duration: float | None = None, path: str = "joint",
                     hold: float = 0.3) -> control.MoveResult:
         """Move the tip to ``p`` (world, m) under physics: :meth:`move_tip_steps` run to completion."""
-        return _run_to_end(self.move_tip_steps(p, controller, duration, path, hold))
+        return _run_to_end(self._move_tip_steps(*self._move(p, controller, duration, path, hold, 50,
+                                                            "RCMSim.move_tip_to")))
 
     def move_tip_steps(self, p, controller=None, duration: float | None = None, path: str = "joint",
                        hold: float = 0.3, chunk: int = 50):
@@ -562,25 +577,33 @@ class RCMSim:
         An unreachable target (or a line that leaves the workspace) gives ``ok=False``, the reason
         in ``message`` and the robot unmoved; bad input (NaN, a wrong shape, a
         ``duration`` or ``hold`` beyond :data:`~rcm_edu.validation.MAX_MOTION_TIME`) raises
-        :class:`~rcm_edu.errors.InputError`. ``ok`` is True when the tip ends within
-        ``SPEC.tolerance`` of ``p``.
+        :class:`~rcm_edu.errors.InputError` here, when it is called. ``ok`` is True when the tip
+        ends within ``SPEC.tolerance`` of ``p``.
 
-        A generator like :meth:`run_steps` (it yields the simulated time every ``chunk`` physics
-        steps) that returns the :class:`~rcm_edu.control.MoveResult`; :meth:`move_tip_to` runs it
-        to the end.
+        Returns a generator like :meth:`run_steps` (it yields the simulated time every ``chunk``
+        physics steps, planning from the pose where it starts) that returns the
+        :class:`~rcm_edu.control.MoveResult`; :meth:`move_tip_to` runs it to the end.
         """
-        where = "RCMSim.move_tip_to"
+        return self._move_tip_steps(*self._move(p, controller, duration, path, hold, chunk, "RCMSim.move_tip_steps"))
+
+    def _move(self, p, controller, duration, path, hold, chunk, where: str) -> tuple:
+        """The arguments of :meth:`move_tip_steps` checked, for :meth:`_move_tip_steps`: errors name ``where``."""
+        self.client  # noqa: B018 -- a closed sim raises SimClosedError when called, not at the first step
         p = as_vectors(p, "p", where=where)
         if p.shape != (3,):
-            raise InputError(f"move_tip_to takes one target p of shape (3,), got shape {p.shape}")
+            raise InputError(f"{where} takes one target p of shape (3,), got shape {p.shape}")
         choice(path, ("joint", "line"), "path", where)
         if duration is not None:
             duration = motion_time(duration, "duration", where, allow_zero=False)
         hold = motion_time(hold, "hold", where)
-        integer(chunk, "chunk", where, low=1, unit="physics steps")
+        chunk = integer(chunk, "chunk", where, low=1, unit="physics steps")
         if controller is not None and getattr(controller, "mode", None) not in ("torque", "position"):
             raise InputTypeError(f"{where}: controller must be a rcm_edu.control controller, got "
                                  f"{type(controller).__name__}")
+        return p, controller, duration, path, hold, chunk, where
+
+    def _move_tip_steps(self, p, controller, duration, path, hold, chunk, where):
+        """The generator of :meth:`move_tip_steps`, on checked arguments."""
         controller = controller or self.default_controller()
         q0 = self.q
         try:
@@ -594,7 +617,8 @@ class RCMSim:
         except (UnreachableError, JointLimitError) as exc:
             tip = self.tip_position()
             return control.MoveResult(False, str(exc), q0, tip, float(np.linalg.norm(tip - p)), p)
-        response = yield from self.run_steps(traj, controller, hold=hold, chunk=chunk)
+        motion = self._motion(traj, controller, hold, CONTROL_TIME_STEP, None, chunk, where)
+        response = yield from self._run_steps(*motion)
         tip = self.tip_position()
         error = float(np.linalg.norm(tip - p))
         ok = error <= control.SPEC.tolerance

@@ -15,6 +15,7 @@ import asyncio
 import html
 import inspect
 import math
+import re
 
 import numpy as np
 import pytest
@@ -221,8 +222,17 @@ CASES = [
     ("RCMSim.move_tip_to(hold)", "hold", BAD_REAL + [-0.1, 1e7], lambda w, x: w["sim"].move_tip_to(TARGET, hold=x)),
     ("RCMSim.move_tip_to(path)", "path", ["circle", None, 1, True], lambda w, x: w["sim"].move_tip_to(TARGET, path=x)),
     ("RCMSim.move_tip_to(controller)", "controller", ["pd", 1, True], lambda w, x: w["sim"].move_tip_to(TARGET, x)),
-    ("RCMSim.move_tip_steps(chunk)", "chunk", BAD_INT + [0],
-     lambda w, x: next(w["sim"].move_tip_steps(TARGET, chunk=x))),
+    # the generator methods: no next(), so a bad argument must raise when called (a generator returned fails)
+    ("RCMSim.move_tip_steps(p)", "p", BAD_VECTOR, lambda w, x: w["sim"].move_tip_steps(x)),
+    ("RCMSim.move_tip_steps(duration)", "duration", optional(BAD_POSITIVE) + [3600.0, 60.5],
+     lambda w, x: w["sim"].move_tip_steps(TARGET, duration=x)),
+    ("RCMSim.move_tip_steps(hold)", "hold", BAD_REAL + [-0.1, 1e7],
+     lambda w, x: w["sim"].move_tip_steps(TARGET, hold=x)),
+    ("RCMSim.move_tip_steps(path)", "path", ["circle", None, 1, True],
+     lambda w, x: w["sim"].move_tip_steps(TARGET, path=x)),
+    ("RCMSim.move_tip_steps(controller)", "controller", ["pd", 1, True],
+     lambda w, x: w["sim"].move_tip_steps(TARGET, x)),
+    ("RCMSim.move_tip_steps(chunk)", "chunk", BAD_INT + [0], lambda w, x: w["sim"].move_tip_steps(TARGET, chunk=x)),
     ("RCMSim.run(trajectory)", "trajectory", BAD_OBJECT + [None],
      lambda w, x: w["sim"].run(x, control.BuiltinPosition())),
     ("RCMSim.run(controller)", "controller", BAD_OBJECT + [None],
@@ -235,8 +245,20 @@ CASES = [
      lambda w, x: w["sim"].run(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), time_step=x)),
     ("RCMSim.run(effort_limits)", "effort_limits", optional(BAD_VECTOR),
      lambda w, x: w["sim"].run(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), effort_limits=x)),
+    ("RCMSim.run_steps(trajectory)", "trajectory", BAD_OBJECT + [None],
+     lambda w, x: w["sim"].run_steps(x, control.BuiltinPosition())),
+    ("RCMSim.run_steps(controller)", "controller", BAD_OBJECT + [None],
+     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), x)),
+    ("RCMSim.run_steps(hold)", "hold", BAD_REAL + [-1.0, 1e7],
+     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), hold=x)),
+    ("RCMSim.run_steps(trajectory.duration)", "trajectory.duration", [3600.0, 60.1],
+     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, x), control.BuiltinPosition())),
+    ("RCMSim.run_steps(time_step)", "time_step", BAD_POSITIVE + [1e-9, 0.1],
+     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), time_step=x)),
+    ("RCMSim.run_steps(effort_limits)", "effort_limits", optional(BAD_VECTOR),
+     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), effort_limits=x)),
     ("RCMSim.run_steps(chunk)", "chunk", BAD_INT + [0],
-     lambda w, x: next(w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), chunk=x))),
+     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), chunk=x)),
     ("RCMSim.acceleration_limits(samples)", "samples", BAD_INT + [0, 10**9],
      lambda w, x: w["sim"].acceleration_limits(x)),
     ("RCMSim.acceleration_limits(share)", "share", BAD_POSITIVE + [1.5],
@@ -317,7 +339,7 @@ NO_ARGUMENT = {
     "ClickApp": {"click", "home", "refresh", "close", "busy"},  # click's (u, v) are refused as results: see below
     "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving"},
     "RCMSim": {"render", "tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
-               "model", "client", "move_tip_steps", "run_steps"},
+               "model", "client"},
     "RobotModel": {"close", "closed", "client"},
     "Viewer": {"clear_mark", "clear_trail", "static_html", "close", "port_note", "url", "server_pid", "q", "trail",
                "offline"},
@@ -347,6 +369,19 @@ def _outcome(world, name, value, call) -> str | None:
 def test_a_bad_argument_raises_the_packages_error_naming_it(world, name, values, call):
     failures = [f for f in (_outcome(world, name, value, call) for value in values) if f is not None]
     assert not failures, "\n".join(failures)
+
+
+MOTION_ROWS = [pytest.param(*row, id=row[0]) for row in CASES if row[0].startswith(("RCMSim.run", "RCMSim.move_tip"))]
+
+
+@pytest.mark.parametrize(("label", "name", "values", "call"), MOTION_ROWS)
+def test_a_motion_methods_error_names_the_method_called(world, label, name, values, call):
+    """``move_tip_to`` and ``run`` share their checks with the generator methods: each error names the one called."""
+    method = label.split("(")[0]
+    for value in values:
+        with pytest.raises(InputError) as info:
+            call(world, value)
+        assert re.search(rf"{re.escape(method)}\b", str(info.value)), f"{value!r}: {info.value}"
 
 
 def test_the_table_covers_every_public_name():
