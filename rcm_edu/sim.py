@@ -52,12 +52,15 @@ GRAVITY = (0.0, 0.0, -9.81)
 CONTROL_TIME_STEP = 1e-3
 #: Collision filter groups (bits): the table and targets, and the robot's links.
 SCENE_GROUP, ROBOT_GROUP = 1, 2
-#: How far past a joint limit (rad or m) PyBullet may leave a joint that still counts as at the limit
-#: (:attr:`RCMSim.q`). Its limit constraint and servos are that soft: measured, up to 2.5e-6 rad past
-#: during a jog into a limit under the position servo and 7.6e-6 after a computed-torque move ended at
-#: one. A tenth of a milliradian moves the tip at most 45 micrometres (d <= 0.45 m), within
-#: ``control.SPEC.tolerance``; beyond it a joint really is outside its limits.
-LIMIT_TOLERANCE = 1e-4
+#: How far past its limit each joint ``(theta1, theta2, d)`` may be left by PyBullet and still count as at
+#: the limit (:attr:`RCMSim.q`): (rad, rad, m). Its limit constraint and servos are that soft. Measured on
+#: the revolute joints: up to 2.5e-6 rad past during a jog into a limit under the position servo and
+#: 7.6e-6 rad after a computed-torque move ended at one; 1e-4 rad is 13 times that and moves the tip at
+#: most 45 micrometres (d <= 0.45 m), within ``control.SPEC.tolerance``. Measured on d: 1.0e-7 m jogging
+#: into either limit, and at the end of computed-torque moves to a d limit (holds 0.05 to 0.3 s, payloads
+#: 0 to 0.2 kg unknown to the model) up to 3.1e-6 m; 2e-5 m is 6 times that and moves the tip 20
+#: micrometres. Beyond these a joint really is outside its limits.
+LIMIT_TOLERANCE = (1e-4, 1e-4, 2e-5)
 
 
 @dataclass(frozen=True, eq=False)
@@ -317,15 +320,15 @@ class RCMSim:
     def q(self) -> np.ndarray:
         """The joint values ``(theta1, theta2, d)`` read from PyBullet (rad, rad, m), where motions start.
 
-        A joint at most :data:`LIMIT_TOLERANCE` past a limit reads as at the limit: PyBullet's servos
-        leave a joint stopped at a limit microradians past it, a pose nothing may be asked to start
+        A joint at most its :data:`LIMIT_TOLERANCE` past a limit reads as at the limit: PyBullet's servos
+        leave a joint stopped at a limit microradians (or micrometres) past it, a pose nothing may be asked to start
         from (every plan and view checks its poses against the limits). The logs of :meth:`run` keep
         PyBullet's own values.
         """
         states = pybullet.getJointStates(self.robot_id, self.joint_indices, physicsClientId=self.client)
         q = np.array([s[0] for s in states])
         inside = np.clip(q, self.params.limits[:, 0], self.params.limits[:, 1])
-        return np.where(np.abs(q - inside) <= LIMIT_TOLERANCE, inside, q)
+        return np.where(np.abs(q - inside) <= np.array(LIMIT_TOLERANCE), inside, q)
 
     @property
     def qd(self) -> np.ndarray:

@@ -367,17 +367,26 @@ def test_the_effort_logged_for_a_motions_first_step_is_the_effort_that_moved_the
         assert np.abs(r.tau[0][1:]).min() > 0.01  # theta2 and d hold against gravity: a real effort to compare
 
 
-def test_a_joint_just_past_its_limit_reads_as_at_it_and_one_further_past_is_refused_with_its_excess():
-    """Within ``LIMIT_TOLERANCE`` (what PyBullet's servos leave) ``q`` is clamped; beyond it the pose is reported."""
+@pytest.mark.parametrize(("joint", "outside", "unit"), [(1, 2e-4, "rad"), (2, 4e-5, "m")])
+def test_a_joint_just_past_its_limit_reads_as_at_it_and_one_further_past_is_refused_with_its_excess(
+        joint, outside, unit):
+    """Within its ``LIMIT_TOLERANCE`` (what PyBullet's servos leave) ``q`` is clamped; beyond it the pose is reported.
+
+    ``outside`` is really outside: for d, 40 micrometres is more than ten times the worst overshoot measured
+    (3.1e-6 m), a tolerance that kept it (1e-4, in radians and metres alike) hid a needle pushed past its stop."""
     from rcm_edu.sim import LIMIT_TOLERANCE
 
+    tolerance, start = LIMIT_TOLERANCE[joint], [0.3, -1.2, 0.2]
     with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90))) as sim:
-        low = P.theta2_limits[0]
-        for past, reads in ((0.5 * LIMIT_TOLERANCE, low), (2 * LIMIT_TOLERANCE, low - 2 * LIMIT_TOLERANCE)):
-            sim.reset([0.3, -1.2, 0.2])
-            pybullet.resetJointState(sim.robot_id, sim.joint_indices[1], low - past, physicsClientId=sim.client)
-            assert sim.q[1] == reads
-            np.testing.assert_array_equal(sim.q[[0, 2]], [0.3, 0.2])
+        low = P.limits[joint, 0]
+        for past, reads in ((0.5 * tolerance, low), (outside, low - outside)):
+            sim.reset(start)
+            pybullet.resetJointState(sim.robot_id, sim.joint_indices[joint], low - past, physicsClientId=sim.client)
+            assert sim.q[joint] == reads
+            others = [i for i in range(3) if i != joint]
+            np.testing.assert_array_equal(sim.q[others], np.array(start)[others])
         result = sim.move_tip_to([-0.1, 0.0, 0.1])  # refused, saying by how much
         assert not result.ok and result.response is None
-        assert re.fullmatch(r"theta2 = -1\.5710 rad is outside .* by 0\.0002 rad", result.message), result.message
+        name = ("theta1", "theta2", "d")[joint]
+        assert re.fullmatch(rf"{name} = .* {unit} is outside .* by {outside:.2g} {unit}", result.message), (
+            result.message)

@@ -584,12 +584,31 @@ def test_a_jog_that_stops_theta2_just_past_its_limit_leaves_every_motion_availab
     with ClickApp(viewer=False, camera=CameraSpec(320, 180), speed=math.inf, live=False) as app:
         teleop = tp.attach(app)
         past = jog_into_the_vertical_needle(teleop)
-        assert past <= LIMIT_TOLERANCE / 10  # what the servo leaves: microradians
+        assert past <= LIMIT_TOLERANCE[1] / 10  # what the servo leaves: microradians
         assert app.sim.q[1] == app.sim.params.theta2_limits[0]  # read as at the limit, not past it
         result = ACTIONS_AFTER_THE_JOG[action](app, teleop)
         if hasattr(result, "ok"):
             assert result.ok, result.message
         assert np.linalg.norm(app.sim.q - [-2.4, -np.pi / 2, 0.1348]) > 0.01  # it moved away
+        teleop.close()
+
+
+def test_a_jog_that_retracts_d_just_past_its_limit_reads_as_at_it_and_the_next_move_runs():
+    """d's tolerance is in metres and tight (``sim.LIMIT_TOLERANCE[2]``), yet still above what the servo leaves
+    when a retraction stops at d's lower limit (tens of nanometres), so the next plan starts from the limit."""
+    from rcm_edu.sim import LIMIT_TOLERANCE, RCMSim
+
+    with RCMSim(camera=CameraSpec(160, 90)) as sim:
+        teleop = tp.Teleop(sim, preview=None)
+        sim.reset([0.3, -0.5, 0.25])
+        low = sim.params.d_limits[0]
+        for _ in range(100):
+            teleop.command_joints([0.0, 0.0, -0.1], 0.05)
+        past = low - pybullet_q(sim)[2]
+        assert 0.0 < past <= LIMIT_TOLERANCE[2] / 10, past
+        assert sim.q[2] == low
+        result = sim.move_tip_to([-0.1, 0.0, 0.1])
+        assert result.ok, result.message
         teleop.close()
 
 
