@@ -12,16 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError, InputTypeError, JointLimitError
-from .validation import (  # noqa: F401 -- as_vectors etc. predate rcm_edu.validation
-    as_poses,
-    as_vectors,
-    check_clip_planes,
-    check_finite,
-    check_image_size,
-    describe,
-    is_real,
-    real,
-)
+from .validation import as_vectors, check_clip_planes, check_image_size, describe, is_real, real
 
 JOINT_NAMES = ("theta1", "theta2", "d")
 JOINT_UNITS = ("rad", "rad", "m")
