@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--resolution", default="1280x720", help="camera size, WIDTHxHEIGHT pixels")
     app = commands.add_parser("app", help="serve the click app on 127.0.0.1 with a token (Voila in a Jupyter server)")
     # Defaults: those of rcm_edu.serve.serve_app (8866, 6 kernels, 600 s, 60 s), not imported here (jupyter_server).
-    app.add_argument("--port", type=int, help="the port on 127.0.0.1 (0: any free one); never moved")
+    app.add_argument("--port", type=int, help="the port on 127.0.0.1, 1024 to 65535 (0: any free one); never moved")
     app.add_argument("--max-kernels", type=int, help="how many pages may run at once")
     app.add_argument("--idle-timeout", type=int, help="s idle before a kernel no page uses is shut down")
     app.add_argument("--cull-interval", type=int, help="how often (s) idle kernels are looked for")

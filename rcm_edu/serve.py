@@ -16,7 +16,8 @@ jupyter_server extension (:class:`AppServer`), so the server's own protections a
   than one student's tabs need; the next page gets a clear 503 page;
 - **the query checked first** (:class:`AppPageHandler`): a bad ``?resolution=`` gets the app's
   message (400) before any kernel starts;
-- **the port**: taken, the server fails with a message; it never moves to another one;
+- **the port**: 1024 to 65535 (or 0: any free one); taken, the server fails with a message; it never
+  moves to another one;
 - only the extensions named here are loaded (no terminals, no JupyterLab).
 
 The page is ``/app``; ``/`` redirects to it.
@@ -46,6 +47,8 @@ from .errors import InputError
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8866
+#: The ports the app may be given (besides 0, any free one): unprivileged, as for :class:`rcm_edu.viz.Viewer`.
+PORT_RANGE = (1024, 65535)
 #: How many kernels (open pages) may run at once: about 200 MB each at 1280x720.
 MAX_KERNELS = 6
 #: A kernel no page is connected to is shut down after this long idle, s; checked every CULL_INTERVAL_S.
@@ -226,11 +229,14 @@ def server_arguments(port: int, max_kernels: int, idle_timeout: int, cull_interv
 def serve_app(port: int = DEFAULT_PORT, max_kernels: int = MAX_KERNELS, idle_timeout: int = IDLE_TIMEOUT_S,
               cull_interval: int = CULL_INTERVAL_S) -> int:
     """Serve the app until interrupted; returns the exit status (2: bad argument or the port taken)."""
-    bounds = ((port, "port", 0, 65535), (max_kernels, "max_kernels", 1, 1000), (idle_timeout, "idle_timeout", 1, 10**6),
-              (cull_interval, "cull_interval", 1, 10**6))
+    bounds = [(max_kernels, "max_kernels", 1, 1000), (idle_timeout, "idle_timeout", 1, 10**6),
+              (cull_interval, "cull_interval", 1, 10**6)]
+    if not (isinstance(port, int) and not isinstance(port, bool) and port == 0):  # 0: the system picks a free port
+        bounds.insert(0, (port, "port", *PORT_RANGE))
     for value, name, low, high in bounds:
         if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-            print(f"rcm_edu app: {name} must be an integer in [{low}, {high}], got {value!r}", file=sys.stderr)
+            also = " or 0 (any free port)" if name == "port" else ""
+            print(f"rcm_edu app: {name} must be an integer in [{low}, {high}]{also}, got {value!r}", file=sys.stderr)
             return 2
     if not (APPS_DIR / APP_NOTEBOOK).is_file():
         print(f"rcm_edu app: {APPS_DIR / APP_NOTEBOOK} is missing: run from a clone of the course", file=sys.stderr)

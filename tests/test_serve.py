@@ -142,8 +142,8 @@ def test_a_taken_port_fails_loudly_before_anything_starts(taken_port, capsys):
     assert "rcm_edu app: open" not in out.out
 
 
-@pytest.mark.parametrize("option", [("--port", "-1"), ("--port", "70000"), ("--max-kernels", "0"),
-                                    ("--idle-timeout", "0")])
+@pytest.mark.parametrize("option", [("--port", "-1"), ("--port", "70000"), ("--port", "1"), ("--port", "80"),
+                                    ("--port", "1023"), ("--max-kernels", "0"), ("--idle-timeout", "0")])
 def test_bad_server_options_are_refused_before_anything_starts(option, capsys):
     from rcm_edu.cli import main
 
