@@ -15,7 +15,8 @@ jupyter_server extension (:class:`AppServer`), so the server's own protections a
   ``make bench``), so 6 are about 1.1 GB, what a course laptop spares next to its browser, and more
   than one student's tabs need; the next page gets a clear 503 page;
 - **the query checked first** (:class:`AppPageHandler`): a bad ``?resolution=`` gets the app's
-  message (400) before any kernel starts;
+  message (400) before any kernel starts; Voilà's own route ``/voila/render/click_app.ipynb``
+  (:class:`CappedVoilaHandler`) checks the token and the cap too, and leaves the query to the notebook;
 - **the port**: 1024 to 65535 (or 0: any free one); taken, the server fails with a message; it never
   moves to another one;
 - only the extensions named here are loaded (no terminals, no JupyterLab).
@@ -119,20 +120,24 @@ def token_html() -> str:
             "<code>make app</code> printed when it started (it ends in <code>?token=...</code>).</p></div>")
 
 
-class AppPageHandler(TornadoVoilaHandler):
-    """The app's page: the token and the query are checked, and the kernel cap, before Voilà starts a kernel."""
+class CappedVoilaHandler(TornadoVoilaHandler):
+    """Voilà's render route ``/voila/render/...``: the token and the kernel cap checked before Voilà starts a
+    kernel, so a page refused one says why (Voilà's own handler would show its generic error page)."""
 
     async def get(self, path=None):
+        refusal = self._refusal()
+        if refusal is not None:
+            return self._finish_page(*refusal)
+        await super().get(path)
+
+    def _refusal(self) -> tuple[int, str, str] | None:
+        """The (status, title, message) of the page to answer instead of the notebook, or None to render it."""
         if not self.current_user:
-            return self._finish_page(403, "token needed", token_html())
-        try:
-            parse_query(self.request.query)
-        except InputError as exc:
-            return self._finish_page(400, "bad query", bad_query_html(str(exc)))
+            return 403, "token needed", token_html()
         manager = self.kernel_manager
         if getattr(manager, "full", False):
-            return self._finish_page(503, "the app is full", limit_html(manager.max_kernels, manager.cull_idle_timeout))
-        await super().get(path)
+            return 503, "the app is full", limit_html(manager.max_kernels, manager.cull_idle_timeout)
+        return None
 
     def write_error(self, status_code: int, **kwargs) -> None:
         exc = kwargs.get("exc_info", (None, None, None))[1]
@@ -148,23 +153,38 @@ class AppPageHandler(TornadoVoilaHandler):
         self.finish(message_page(title, body))
 
 
+class AppPageHandler(CappedVoilaHandler):
+    """The app's page: the token and the query are checked, and the kernel cap, before Voilà starts a kernel."""
+
+    def _refusal(self) -> tuple[int, str, str] | None:
+        if self.current_user:
+            try:
+                parse_query(self.request.query)
+            except InputError as exc:
+                return 400, "bad query", bad_query_html(str(exc))
+        return super()._refusal()
+
+
 def _jupyter_server_extension_points():
     """This module is a jupyter_server extension (``jpserver_extensions``), loaded by :class:`AppServer`."""
     return [{"module": "rcm_edu.serve"}]
 
 
 def _load_jupyter_server_extension(server_app: ServerApp) -> None:
-    """Voilà's handlers, and the app's page at :data:`APP_PATH` (Voilà's single-notebook handler, checked)."""
-    voila_extension._load_jupyter_server_extension(server_app)
+    """Voilà's handlers, the app's page at :data:`APP_PATH` (Voilà's single-notebook handler, checked) and
+    Voilà's render route checked (:class:`CappedVoilaHandler`), registered first so that it is the one matched."""
     configuration = VoilaConfiguration(parent=server_app)
-    handler_args = {
-        "notebook_path": APP_NOTEBOOK,
+    render_args = {
         "template_paths": collect_template_paths(["voila", "nbconvert"], configuration.template),
         "config": server_app.config,
         "voila_configuration": configuration,
     }
     base_url = server_app.web_app.settings["base_url"]
-    server_app.web_app.add_handlers(".*$", [(url_path_join(base_url, APP_PATH), AppPageHandler, handler_args)])
+    server_app.web_app.add_handlers(".*$", [
+        (url_path_join(base_url, APP_PATH), AppPageHandler, {**render_args, "notebook_path": APP_NOTEBOOK}),
+        (url_path_join(base_url, "/voila/render/(.*)"), CappedVoilaHandler, render_args),
+    ])
+    voila_extension._load_jupyter_server_extension(server_app)  # its handlers after these: ours are matched first
 
 
 class AppServer(ServerApp):

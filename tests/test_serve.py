@@ -226,6 +226,21 @@ def test_the_kernel_past_the_cap_gets_a_clear_page(server):
 
 
 @pytest.mark.slow
+def test_voilas_own_render_route_past_the_cap_gets_the_same_clear_page(server):
+    """``/voila/render/click_app.ipynb`` starts a kernel for the app as ``/app`` does: refused, it says why."""
+    try:
+        for _ in range(2):
+            start_kernel(server)
+        code, body = request(server.url("/voila/render/click_app.ipynb", "resolution=640x360&viewer=off"))
+        assert code == 503 and 'class="rcm-server-full"' in body and "2 pages of it are open" in body, (code, body)
+        code, body = request(server.url("/voila/render/click_app.ipynb", token=False))
+        assert code == 403 and 'class="rcm-no-token"' in body
+        assert len(kernels(server)) == 2
+    finally:
+        stop_kernels(server)
+
+
+@pytest.mark.slow
 def test_of_three_pages_asked_at_once_the_cap_serves_two_and_refuses_one_clearly(server):
     from concurrent.futures import ThreadPoolExecutor
 
