@@ -594,6 +594,13 @@ class Teleop:
     def input(self) -> np.ndarray:
         """The normalised command ``u = (right, down, in)`` from the gamepad, the held keys and a nudge."""
         self._check_open()
+        u = self._held_input()
+        if self._nudges:
+            u = u + self._nudges[0][0]
+        return limit_norm(np.clip(u, -1.0, 1.0))
+
+    def _held_input(self) -> np.ndarray:
+        """The sum of the gamepad's and the held keys' commands, before clipping: :meth:`input` without a nudge."""
         u = np.zeros(3)
         ctrl = self.controller
         if ctrl.connected:
@@ -608,9 +615,7 @@ class Teleop:
                 del self._keys[key]
             else:
                 u += KEYMAP[key]
-        if self._nudges:
-            u += self._nudges[0][0]
-        return limit_norm(np.clip(u, -1.0, 1.0))
+        return u
 
     def joint_rates(self, u) -> np.ndarray:
         """Joint jogging: ``qd = (-u_right w1, -u_down w2, u_in w3)`` (rad/s, rad/s, m/s), ``w = JOINT_SPEEDS``."""
@@ -625,7 +630,8 @@ class Teleop:
         so the robot comes to rest. Updates the views. While :attr:`blocked` gives a reason it
         moves nothing and forgets the held keys; afterwards input is ignored until it has read
         zero once (a stick held through the pause must be released and pushed again), unless it is
-        new: a button click or a key pressed anew (not its auto-repeat).
+        new: a button click (it jogs at once; a stick still held stays ignored) or a key pressed anew
+        (not its auto-repeat).
         """
         self._check_open()
         dt = self._check_dt(self.tick if dt is None else dt, "Teleop.step")
@@ -638,12 +644,14 @@ class Teleop:
             self.note = f"jogging paused: {reason}"
             self.status.value = self._status_html(self._shown_q())
             return False
-        u = self.input()
-        active = bool(np.any(u != 0.0))
+        held = self._held_input()
         if self._await_release:  # after a pause, inputs held through it count only once released
-            if active and not self._nudges:  # a click is new input (the pause forgot the earlier ones)
-                return False
-            self._await_release = False
+            if np.any(held != 0.0):  # still held: ignored, but a click (new input) jogs all the same
+                held = np.zeros(3)
+            else:
+                self._await_release = False
+        u = limit_norm(np.clip(held + (self._nudges[0][0] if self._nudges else 0.0), -1.0, 1.0))
+        active = bool(np.any(u != 0.0))
         if self._nudges:  # a click jogs for exactly its time, in simulated time: the step ends with it
             u_click, left = self._nudges.popleft()
             dt = max(min(dt, left), CONTROL_TIME_STEP)

@@ -757,3 +757,39 @@ def test_after_a_click_in_the_app_a_button_or_a_key_pressed_anew_jogs_at_once(si
     assert teleop.step() is True
     assert np.linalg.norm(sim.tip_position() - before) > 0.5 * teleop.tick * teleop.speed
     teleop.close()
+
+
+def test_after_a_click_in_the_app_a_button_jogs_at_once_but_a_stick_held_through_it_stays_ignored(sim):
+    """The click's nudge is new input and jogs its NUDGE_TIME; the stick held through the pause adds nothing to it
+    and does not resume when the nudge ends, until it has read zero once (attach()'s policy). Simulated time:
+    each step jogs ``tick`` s, no wall clock."""
+    app = StandInApp(sim)
+    teleop = tp.attach(app)
+    ctrl = connect(teleop)
+    set_axis(ctrl, 0, 1.0)  # the stick pushed right, held from here on
+    assert teleop.step() is True
+    app.busy = True  # a click in the app: jogging pauses
+    assert teleop.step() is False and "jogging paused" in teleop.note
+    app.busy = False
+    q_paused = sim.q
+    assert teleop.step() is False  # the held stick is ignored
+    np.testing.assert_array_equal(sim.q, q_paused)
+    tips = [sim.tip_position()]
+    button(teleop, "\u2193").click()  # down: a direction the stick does not push
+    for _ in range(round(10 * tp.NUDGE_TIME / teleop.tick)):  # bounded: the nudge lasts NUDGE_TIME / tick steps
+        moving = teleop.step()
+        tips.append(sim.tip_position())
+        if not moving:
+            break
+    assert not moving, "the jog went on after the nudge: the held stick resumed"
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(tp.NUDGE_TIME * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
+    q_nudged = sim.q
+    assert teleop.step() is False  # the stick, still held, still ignored
+    np.testing.assert_array_equal(sim.q, q_nudged)
+    set_axis(ctrl, 0, 0.0)
+    assert teleop.step() is False  # released once ...
+    set_axis(ctrl, 0, 1.0)
+    assert teleop.step() is True  # ... and pushed again: jogs
+    assert not np.array_equal(sim.q, q_nudged)
+    teleop.close()
