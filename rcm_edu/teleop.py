@@ -594,10 +594,11 @@ class Teleop:
     def input(self) -> np.ndarray:
         """The normalised command ``u = (right, down, in)`` from the gamepad, the held keys and a nudge."""
         self._check_open()
-        u = self._held_input()
-        if self._nudges:
-            u = u + self._nudges[0][0]
-        return limit_norm(np.clip(u, -1.0, 1.0))
+        return self._with_nudge(self._held_input())
+
+    def _with_nudge(self, held: np.ndarray) -> np.ndarray:
+        """``held`` plus the current nudge's command, clipped to [-1, 1] and to norm 1."""
+        return limit_norm(np.clip(held + (self._nudges[0][0] if self._nudges else 0.0), -1.0, 1.0))
 
     def _held_input(self) -> np.ndarray:
         """The sum of the gamepad's and the held keys' commands, before clipping: :meth:`input` without a nudge."""
@@ -650,7 +651,7 @@ class Teleop:
                 held = np.zeros(3)
             else:
                 self._await_release = False
-        u = limit_norm(np.clip(held + (self._nudges[0][0] if self._nudges else 0.0), -1.0, 1.0))
+        u = self._with_nudge(held)
         active = bool(np.any(u != 0.0))
         if self._nudges:  # a click jogs for exactly its time, in simulated time: the step ends with it
             u_click, left = self._nudges.popleft()
