@@ -15,8 +15,10 @@ jupyter_server extension (:class:`AppServer`), so the server's own protections a
   ``make bench``), so 6 are about 1.1 GB, what a course laptop spares next to its browser, and more
   than one student's tabs need; the next page gets a clear 503 page;
 - **the query checked first** (:class:`AppPageHandler`): a bad ``?resolution=`` gets the app's
-  message (400) before any kernel starts;
-- **the port**: taken, the server fails with a message; it never moves to another one;
+  message (400) before any kernel starts; Voilà's own route ``/voila/render/click_app.ipynb``
+  (:class:`CappedVoilaHandler`) checks the token and the cap too, and leaves the query to the notebook;
+- **the port**: 1024 to 65535 (or 0: any free one); taken, the server fails with a message; it never
+  moves to another one;
 - only the extensions named here are loaded (no terminals, no JupyterLab).
 
 The page is ``/app``; ``/`` redirects to it.
@@ -46,6 +48,8 @@ from .errors import InputError
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8866
+#: The ports the app may be given (besides 0, any free one): unprivileged, as for :class:`rcm_edu.viz.Viewer`.
+PORT_RANGE = (1024, 65535)
 #: How many kernels (open pages) may run at once: about 200 MB each at 1280x720.
 MAX_KERNELS = 6
 #: A kernel no page is connected to is shut down after this long idle, s; checked every CULL_INTERVAL_S.
@@ -116,20 +120,24 @@ def token_html() -> str:
             "<code>make app</code> printed when it started (it ends in <code>?token=...</code>).</p></div>")
 
 
-class AppPageHandler(TornadoVoilaHandler):
-    """The app's page: the token and the query are checked, and the kernel cap, before Voilà starts a kernel."""
+class CappedVoilaHandler(TornadoVoilaHandler):
+    """Voilà's render route ``/voila/render/...``: the token and the kernel cap checked before Voilà starts a
+    kernel, so a page refused one says why (Voilà's own handler would show its generic error page)."""
 
     async def get(self, path=None):
+        refusal = self._refusal()
+        if refusal is not None:
+            return self._finish_page(*refusal)
+        await super().get(path)
+
+    def _refusal(self) -> tuple[int, str, str] | None:
+        """The (status, title, message) of the page to answer instead of the notebook, or None to render it."""
         if not self.current_user:
-            return self._finish_page(403, "token needed", token_html())
-        try:
-            parse_query(self.request.query)
-        except InputError as exc:
-            return self._finish_page(400, "bad query", bad_query_html(str(exc)))
+            return 403, "token needed", token_html()
         manager = self.kernel_manager
         if getattr(manager, "full", False):
-            return self._finish_page(503, "the app is full", limit_html(manager.max_kernels, manager.cull_idle_timeout))
-        await super().get(path)
+            return 503, "the app is full", limit_html(manager.max_kernels, manager.cull_idle_timeout)
+        return None
 
     def write_error(self, status_code: int, **kwargs) -> None:
         exc = kwargs.get("exc_info", (None, None, None))[1]
@@ -145,23 +153,38 @@ class AppPageHandler(TornadoVoilaHandler):
         self.finish(message_page(title, body))
 
 
+class AppPageHandler(CappedVoilaHandler):
+    """The app's page: the token and the query are checked, and the kernel cap, before Voilà starts a kernel."""
+
+    def _refusal(self) -> tuple[int, str, str] | None:
+        if self.current_user:
+            try:
+                parse_query(self.request.query)
+            except InputError as exc:
+                return 400, "bad query", bad_query_html(str(exc))
+        return super()._refusal()
+
+
 def _jupyter_server_extension_points():
     """This module is a jupyter_server extension (``jpserver_extensions``), loaded by :class:`AppServer`."""
     return [{"module": "rcm_edu.serve"}]
 
 
 def _load_jupyter_server_extension(server_app: ServerApp) -> None:
-    """Voilà's handlers, and the app's page at :data:`APP_PATH` (Voilà's single-notebook handler, checked)."""
-    voila_extension._load_jupyter_server_extension(server_app)
+    """Voilà's handlers, the app's page at :data:`APP_PATH` (Voilà's single-notebook handler, checked) and
+    Voilà's render route checked (:class:`CappedVoilaHandler`), registered first so that it is the one matched."""
     configuration = VoilaConfiguration(parent=server_app)
-    handler_args = {
-        "notebook_path": APP_NOTEBOOK,
+    render_args = {
         "template_paths": collect_template_paths(["voila", "nbconvert"], configuration.template),
         "config": server_app.config,
         "voila_configuration": configuration,
     }
     base_url = server_app.web_app.settings["base_url"]
-    server_app.web_app.add_handlers(".*$", [(url_path_join(base_url, APP_PATH), AppPageHandler, handler_args)])
+    server_app.web_app.add_handlers(".*$", [
+        (url_path_join(base_url, APP_PATH), AppPageHandler, {**render_args, "notebook_path": APP_NOTEBOOK}),
+        (url_path_join(base_url, "/voila/render/(.*)"), CappedVoilaHandler, render_args),
+    ])
+    voila_extension._load_jupyter_server_extension(server_app)  # its handlers after these: ours are matched first
 
 
 class AppServer(ServerApp):
@@ -226,11 +249,14 @@ def server_arguments(port: int, max_kernels: int, idle_timeout: int, cull_interv
 def serve_app(port: int = DEFAULT_PORT, max_kernels: int = MAX_KERNELS, idle_timeout: int = IDLE_TIMEOUT_S,
               cull_interval: int = CULL_INTERVAL_S) -> int:
     """Serve the app until interrupted; returns the exit status (2: bad argument or the port taken)."""
-    bounds = ((port, "port", 0, 65535), (max_kernels, "max_kernels", 1, 1000), (idle_timeout, "idle_timeout", 1, 10**6),
-              (cull_interval, "cull_interval", 1, 10**6))
+    bounds = [(max_kernels, "max_kernels", 1, 1000), (idle_timeout, "idle_timeout", 1, 10**6),
+              (cull_interval, "cull_interval", 1, 10**6)]
+    if not (isinstance(port, int) and not isinstance(port, bool) and port == 0):  # 0: the system picks a free port
+        bounds.insert(0, (port, "port", *PORT_RANGE))
     for value, name, low, high in bounds:
         if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-            print(f"rcm_edu app: {name} must be an integer in [{low}, {high}], got {value!r}", file=sys.stderr)
+            also = " or 0 (any free port)" if name == "port" else ""
+            print(f"rcm_edu app: {name} must be an integer in [{low}, {high}]{also}, got {value!r}", file=sys.stderr)
             return 2
     if not (APPS_DIR / APP_NOTEBOOK).is_file():
         print(f"rcm_edu app: {APPS_DIR / APP_NOTEBOOK} is missing: run from a clone of the course", file=sys.stderr)

@@ -142,8 +142,8 @@ def test_a_taken_port_fails_loudly_before_anything_starts(taken_port, capsys):
     assert "rcm_edu app: open" not in out.out
 
 
-@pytest.mark.parametrize("option", [("--port", "-1"), ("--port", "70000"), ("--max-kernels", "0"),
-                                    ("--idle-timeout", "0")])
+@pytest.mark.parametrize("option", [("--port", "-1"), ("--port", "70000"), ("--port", "1"), ("--port", "80"),
+                                    ("--port", "1023"), ("--max-kernels", "0"), ("--idle-timeout", "0")])
 def test_bad_server_options_are_refused_before_anything_starts(option, capsys):
     from rcm_edu.cli import main
 
@@ -223,6 +223,21 @@ def test_the_kernel_past_the_cap_gets_a_clear_page(server):
         stop_kernels(server)
     assert start_kernel(server)  # room again
     stop_kernels(server)
+
+
+@pytest.mark.slow
+def test_voilas_own_render_route_past_the_cap_gets_the_same_clear_page(server):
+    """``/voila/render/click_app.ipynb`` starts a kernel for the app as ``/app`` does: refused, it says why."""
+    try:
+        for _ in range(2):
+            start_kernel(server)
+        code, body = request(server.url("/voila/render/click_app.ipynb", "resolution=640x360&viewer=off"))
+        assert code == 503 and 'class="rcm-server-full"' in body and "2 pages of it are open" in body, (code, body)
+        code, body = request(server.url("/voila/render/click_app.ipynb", token=False))
+        assert code == 403 and 'class="rcm-no-token"' in body
+        assert len(kernels(server)) == 2
+    finally:
+        stop_kernels(server)
 
 
 @pytest.mark.slow

@@ -584,12 +584,31 @@ def test_a_jog_that_stops_theta2_just_past_its_limit_leaves_every_motion_availab
     with ClickApp(viewer=False, camera=CameraSpec(320, 180), speed=math.inf, live=False) as app:
         teleop = tp.attach(app)
         past = jog_into_the_vertical_needle(teleop)
-        assert past <= LIMIT_TOLERANCE / 10  # what the servo leaves: microradians
+        assert past <= LIMIT_TOLERANCE[1] / 10  # what the servo leaves: microradians
         assert app.sim.q[1] == app.sim.params.theta2_limits[0]  # read as at the limit, not past it
         result = ACTIONS_AFTER_THE_JOG[action](app, teleop)
         if hasattr(result, "ok"):
             assert result.ok, result.message
         assert np.linalg.norm(app.sim.q - [-2.4, -np.pi / 2, 0.1348]) > 0.01  # it moved away
+        teleop.close()
+
+
+def test_a_jog_that_retracts_d_just_past_its_limit_reads_as_at_it_and_the_next_move_runs():
+    """d's tolerance is in metres and tight (``sim.LIMIT_TOLERANCE[2]``), yet still above what the servo leaves
+    when a retraction stops at d's lower limit (tens of nanometres), so the next plan starts from the limit."""
+    from rcm_edu.sim import LIMIT_TOLERANCE, RCMSim
+
+    with RCMSim(camera=CameraSpec(160, 90)) as sim:
+        teleop = tp.Teleop(sim, preview=None)
+        sim.reset([0.3, -0.5, 0.25])
+        low = sim.params.d_limits[0]
+        for _ in range(100):
+            teleop.command_joints([0.0, 0.0, -0.1], 0.05)
+        past = low - pybullet_q(sim)[2]
+        assert 0.0 < past <= LIMIT_TOLERANCE[2] / 10, past
+        assert sim.q[2] == low
+        result = sim.move_tip_to([-0.1, 0.0, 0.1])
+        assert result.ok, result.message
         teleop.close()
 
 
@@ -737,4 +756,40 @@ def test_after_a_click_in_the_app_a_button_or_a_key_pressed_anew_jogs_at_once(si
     teleop._on_key({"type": "keydown", "key": "ArrowRight"})  # a new press
     assert teleop.step() is True
     assert np.linalg.norm(sim.tip_position() - before) > 0.5 * teleop.tick * teleop.speed
+    teleop.close()
+
+
+def test_after_a_click_in_the_app_a_button_jogs_at_once_but_a_stick_held_through_it_stays_ignored(sim):
+    """The click's nudge is new input and jogs its NUDGE_TIME; the stick held through the pause adds nothing to it
+    and does not resume when the nudge ends, until it has read zero once (attach()'s policy). Simulated time:
+    each step jogs ``tick`` s, no wall clock."""
+    app = StandInApp(sim)
+    teleop = tp.attach(app)
+    ctrl = connect(teleop)
+    set_axis(ctrl, 0, 1.0)  # the stick pushed right, held from here on
+    assert teleop.step() is True
+    app.busy = True  # a click in the app: jogging pauses
+    assert teleop.step() is False and "jogging paused" in teleop.note
+    app.busy = False
+    q_paused = sim.q
+    assert teleop.step() is False  # the held stick is ignored
+    np.testing.assert_array_equal(sim.q, q_paused)
+    tips = [sim.tip_position()]
+    button(teleop, "\u2193").click()  # down: a direction the stick does not push
+    for _ in range(round(10 * tp.NUDGE_TIME / teleop.tick)):  # bounded: the nudge lasts NUDGE_TIME / tick steps
+        moving = teleop.step()
+        tips.append(sim.tip_position())
+        if not moving:
+            break
+    assert not moving, "the jog went on after the nudge: the held stick resumed"
+    path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
+    assert path == pytest.approx(tp.NUDGE_TIME * teleop.speed, abs=rcm_edu.control.SPEC.tolerance)
+    q_nudged = sim.q
+    assert teleop.step() is False  # the stick, still held, still ignored
+    np.testing.assert_array_equal(sim.q, q_nudged)
+    set_axis(ctrl, 0, 0.0)
+    assert teleop.step() is False  # released once ...
+    set_axis(ctrl, 0, 1.0)
+    assert teleop.step() is True  # ... and pushed again: jogs
+    assert not np.array_equal(sim.q, q_nudged)
     teleop.close()
