@@ -146,51 +146,65 @@ def log_tail(path, lines: int = 40) -> str:
 
 
 @contextlib.contextmanager
-def voila_server(notebook, workdir, query: str = "", cwd=None, timeout: float = 60.0) -> Iterator[str]:
-    """Serve ``notebook`` with Voilà on 127.0.0.1 and yield its URL (plus ``query``); stop it on exit.
+def _server(name: str, command: Callable[[int], list[str]], log_path: Path, env: dict, cwd, timeout: float,
+            stop_timeout: float) -> Iterator[str]:
+    """Start ``command(port)`` on a free port, yield ``http://127.0.0.1:PORT`` once it answers, stop it on exit.
 
-    Voilà writes to ``workdir/voila.log`` and runs with ``HOME=workdir`` in ``cwd`` (default: this
-    process's). When it exits before answering (the :func:`free_port` race: another process took
-    the port), it is started once more on a new port. On exit the log's tail is printed: pytest
-    shows it when the test fails.
+    Output goes to ``log_path``. When the server exits before answering (the :func:`free_port` race:
+    another process took the port), it is started once more on a new port. On exit it gets one SIGTERM
+    (Jupyter servers then shut their kernels down, and so their meshcat servers), a kill after
+    ``stop_timeout`` s; the log's tail is printed, which pytest shows when the test fails. Readiness is
+    any HTTP answer from ``/api/kernelspecs``: polling ``/`` would start a kernel.
     """
     import signal
     import subprocess
-    import sys
 
-    workdir = Path(workdir)
-    log_path = workdir / "voila.log"
-    voila = Path(sys.executable).with_name("voila")
-    env = {**os.environ, "HOME": str(workdir)}
     proc = None
     try:
         for attempt in (1, 2):
             port = free_port()
             with open(log_path, "ab") as log:
-                log.write(f"--- rcm_edu tests: voila attempt {attempt} on port {port}\n".encode())
+                log.write(f"--- rcm_edu tests: {name} attempt {attempt} on port {port}\n".encode())
                 log.flush()
-                proc = subprocess.Popen(
-                    [str(voila), "--no-browser", "--Voila.ip=127.0.0.1", f"--Voila.port={port}",
-                     "--Voila.port_retries=0", str(notebook)],
-                    cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                )
+                proc = subprocess.Popen(command(port), cwd=cwd, env=env, stdout=log, stderr=subprocess.STDOUT)
             url = f"http://127.0.0.1:{port}"
             wait_for(lambda p=proc, u=url: p.poll() is not None or _answers(f"{u}/api/kernelspecs"), timeout,
                      interval=0.2, message=f"{url} to answer")
             if proc.poll() is None:
                 break
             if attempt == 2:
-                pytest.fail(f"voila exited with code {proc.returncode} twice; its log:\n{log_tail(log_path)}")
-        yield f"{url}/{query}"
+                pytest.fail(f"{name} exited with code {proc.returncode} twice; its log:\n{log_tail(log_path)}")
+        yield url
     finally:
         if proc is not None and proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)  # one SIGTERM: Voila shuts its kernel down
+            proc.send_signal(signal.SIGTERM)
             try:
-                proc.wait(timeout=30)
+                proc.wait(timeout=stop_timeout)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
         print(f"--- tail of {log_path}:\n{log_tail(log_path)}")
+
+
+@contextlib.contextmanager
+def voila_server(notebook, workdir, query: str = "", cwd=None, timeout: float = 60.0) -> Iterator[str]:
+    """Serve ``notebook`` with Voilà on 127.0.0.1 and yield its URL (plus ``query``); stop it on exit.
+
+    Voilà writes to ``workdir/voila.log`` and runs with ``HOME=workdir`` in ``cwd`` (default: this
+    process's); see :func:`_server` for the start and the stop.
+    """
+    import sys
+
+    workdir = Path(workdir)
+    voila = Path(sys.executable).with_name("voila")
+
+    def command(port):
+        return [str(voila), "--no-browser", "--Voila.ip=127.0.0.1", f"--Voila.port={port}", "--Voila.port_retries=0",
+                str(notebook)]
+
+    env = {**os.environ, "HOME": str(workdir)}
+    with _server("voila", command, workdir / "voila.log", env, cwd, timeout, stop_timeout=30) as url:
+        yield f"{url}/{query}"
 
 
 @contextlib.contextmanager
@@ -200,53 +214,28 @@ def lab_server(root_dir, workdir, timeout: float = 120.0) -> Iterator[str]:
     Lab runs from this environment (so it reads the course's settings, e.g. no news pop-up) with
     ``HOME=workdir`` (its user settings and runtime files go there) and writes ``workdir/lab.log``.
     Its kernels are not in test mode (:func:`rcm_edu.course.in_test_mode`): they run as a student's.
-    On exit it gets one SIGTERM, which shuts down its kernels and so their meshcat servers (two
-    SIGINTs would leave them orphaned); the log's tail is printed, which pytest shows on failure.
+    See :func:`_server` for the start and the stop (one SIGTERM: two SIGINTs would leave its kernels'
+    meshcat servers orphaned).
     """
-    import signal
-    import subprocess
     import sys
 
+    from rcm_edu.course import TEST_MODE_VARIABLE
+
     workdir = Path(workdir)
-    log_path = workdir / "lab.log"
     lab = Path(sys.executable).with_name("jupyter-lab")
     token = secrets.token_hex(16)
-    from rcm_edu.course import TEST_MODE_VARIABLE
+    root = ["--allow-root"] if os.geteuid() == 0 else []
+
+    def command(port):
+        return [str(lab), "--no-browser", "--ip=127.0.0.1", f"--port={port}", "--port-retries=0",
+                f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={root_dir}",
+                "--LabApp.expose_app_in_browser=True", *root]
 
     env = {**os.environ, "HOME": str(workdir)}
     env.pop("JUPYTER_CONFIG_DIR", None)
     env.pop(TEST_MODE_VARIABLE, None)  # the kernels run as a student's do, not as under nbval
-    root = ["--allow-root"] if os.geteuid() == 0 else []
-    proc = None
-    try:
-        for attempt in (1, 2):
-            port = free_port()
-            with open(log_path, "ab") as log:
-                log.write(f"--- rcm_edu tests: lab attempt {attempt} on port {port}\n".encode())
-                log.flush()
-                proc = subprocess.Popen(
-                    [str(lab), "--no-browser", "--ip=127.0.0.1", f"--port={port}", "--port-retries=0",
-                     f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={root_dir}",
-                     "--LabApp.expose_app_in_browser=True", *root],
-                    cwd=root_dir, env=env, stdout=log, stderr=subprocess.STDOUT,
-                )
-            url = f"http://127.0.0.1:{port}"
-            wait_for(lambda p=proc, u=url: p.poll() is not None or _answers(f"{u}/api/kernelspecs"), timeout,
-                     interval=0.2, message=f"{url} to answer")
-            if proc.poll() is None:
-                break
-            if attempt == 2:
-                pytest.fail(f"jupyter-lab exited with code {proc.returncode} twice; its log:\n{log_tail(log_path)}")
+    with _server("jupyter-lab", command, workdir / "lab.log", env, root_dir, timeout, stop_timeout=60) as url:
         yield f"{url}/lab?token={token}"
-    finally:
-        if proc is not None and proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        print(f"--- tail of {log_path}:\n{log_tail(log_path)}")
 
 
 #: JavaScript: whether the current notebook's kernel exists and is idle.
