@@ -110,6 +110,27 @@ def world():
     sim.close()
 
 
+def run_rows(method):
+    """The table's rows of ``RCMSim.run`` or ``RCMSim.run_steps``, which take the same arguments."""
+    good = object()  # stands for a valid trajectory or controller (None is one of the bad values)
+
+    def run(w, trajectory=good, controller=good, **kwargs):
+        trajectory = control.quintic(HOME, HOME, 0.01) if trajectory is good else trajectory
+        controller = control.BuiltinPosition() if controller is good else controller
+        return getattr(w["sim"], method)(trajectory, controller, **kwargs)
+
+    return [
+        (f"RCMSim.{method}(trajectory)", "trajectory", BAD_OBJECT + [None], lambda w, x: run(w, trajectory=x)),
+        (f"RCMSim.{method}(controller)", "controller", BAD_OBJECT + [None], lambda w, x: run(w, controller=x)),
+        (f"RCMSim.{method}(hold)", "hold", BAD_REAL + [-1.0, 1e7], lambda w, x: run(w, hold=x)),
+        (f"RCMSim.{method}(trajectory.duration)", "trajectory.duration", [3600.0, 60.1],
+         lambda w, x: run(w, trajectory=control.quintic(HOME, HOME, x))),
+        (f"RCMSim.{method}(time_step)", "time_step", BAD_POSITIVE + [1e-9, 0.1], lambda w, x: run(w, time_step=x)),
+        (f"RCMSim.{method}(effort_limits)", "effort_limits", optional(BAD_VECTOR),
+         lambda w, x: run(w, effort_limits=x)),
+    ]
+
+
 def frame_args(**changes):
     """Frame(...) arguments of a consistent 160x90 frame, some replaced."""
     h, w = CAM.height, CAM.width
@@ -233,30 +254,8 @@ CASES = [
     ("RCMSim.move_tip_steps(controller)", "controller", ["pd", 1, True],
      lambda w, x: w["sim"].move_tip_steps(TARGET, x)),
     ("RCMSim.move_tip_steps(chunk)", "chunk", BAD_INT + [0], lambda w, x: w["sim"].move_tip_steps(TARGET, chunk=x)),
-    ("RCMSim.run(trajectory)", "trajectory", BAD_OBJECT + [None],
-     lambda w, x: w["sim"].run(x, control.BuiltinPosition())),
-    ("RCMSim.run(controller)", "controller", BAD_OBJECT + [None],
-     lambda w, x: w["sim"].run(control.quintic(HOME, HOME, 0.01), x)),
-    ("RCMSim.run(hold)", "hold", BAD_REAL + [-1.0, 1e7],
-     lambda w, x: w["sim"].run(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), hold=x)),
-    ("RCMSim.run(trajectory.duration)", "trajectory.duration", [3600.0, 60.1],
-     lambda w, x: w["sim"].run(control.quintic(HOME, HOME, x), control.BuiltinPosition())),
-    ("RCMSim.run(time_step)", "time_step", BAD_POSITIVE + [1e-9, 0.1],
-     lambda w, x: w["sim"].run(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), time_step=x)),
-    ("RCMSim.run(effort_limits)", "effort_limits", optional(BAD_VECTOR),
-     lambda w, x: w["sim"].run(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), effort_limits=x)),
-    ("RCMSim.run_steps(trajectory)", "trajectory", BAD_OBJECT + [None],
-     lambda w, x: w["sim"].run_steps(x, control.BuiltinPosition())),
-    ("RCMSim.run_steps(controller)", "controller", BAD_OBJECT + [None],
-     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), x)),
-    ("RCMSim.run_steps(hold)", "hold", BAD_REAL + [-1.0, 1e7],
-     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), hold=x)),
-    ("RCMSim.run_steps(trajectory.duration)", "trajectory.duration", [3600.0, 60.1],
-     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, x), control.BuiltinPosition())),
-    ("RCMSim.run_steps(time_step)", "time_step", BAD_POSITIVE + [1e-9, 0.1],
-     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), time_step=x)),
-    ("RCMSim.run_steps(effort_limits)", "effort_limits", optional(BAD_VECTOR),
-     lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), effort_limits=x)),
+    *run_rows("run"),
+    *run_rows("run_steps"),
     ("RCMSim.run_steps(chunk)", "chunk", BAD_INT + [0],
      lambda w, x: w["sim"].run_steps(control.quintic(HOME, HOME, 0.01), control.BuiltinPosition(), chunk=x)),
     ("RCMSim.acceleration_limits(samples)", "samples", BAD_INT + [0, 10**9],
