@@ -110,6 +110,17 @@ def stop_kernels(server: Server) -> None:
     assert kernels(server) == []
 
 
+@contextlib.contextmanager
+def full(server: Server, cap: int = 2):
+    """The server with ``cap`` kernels running (its ``--max-kernels``), all stopped on exit."""
+    try:
+        for _ in range(cap):
+            start_kernel(server)
+        yield
+    finally:
+        stop_kernels(server)
+
+
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     """One server for the module: at most 2 kernels, no culling within the tests' time."""
@@ -211,16 +222,12 @@ def test_a_good_query_gets_the_app_and_the_notebook_checks_the_query_itself(serv
 
 @pytest.mark.slow
 def test_the_kernel_past_the_cap_gets_a_clear_page(server):
-    try:
-        for _ in range(2):
-            start_kernel(server)
+    with full(server):
         code, body = request(server.url("/app", "resolution=640x360&viewer=off"))
         assert code == 503 and 'class="rcm-server-full"' in body and "2 pages of it are open" in body
         code, body = request(server.url("/api/kernels"), "POST")
         assert code == 503 and "2 kernels run already" in body
         assert len(kernels(server)) == 2
-    finally:
-        stop_kernels(server)
     assert start_kernel(server)  # room again
     stop_kernels(server)
 
@@ -228,16 +235,12 @@ def test_the_kernel_past_the_cap_gets_a_clear_page(server):
 @pytest.mark.slow
 def test_voilas_own_render_route_past_the_cap_gets_the_same_clear_page(server):
     """``/voila/render/click_app.ipynb`` starts a kernel for the app as ``/app`` does: refused, it says why."""
-    try:
-        for _ in range(2):
-            start_kernel(server)
+    with full(server):
         code, body = request(server.url("/voila/render/click_app.ipynb", "resolution=640x360&viewer=off"))
         assert code == 503 and 'class="rcm-server-full"' in body and "2 pages of it are open" in body, (code, body)
         code, body = request(server.url("/voila/render/click_app.ipynb", token=False))
         assert code == 403 and 'class="rcm-no-token"' in body
         assert len(kernels(server)) == 2
-    finally:
-        stop_kernels(server)
 
 
 @pytest.mark.slow

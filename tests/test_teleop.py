@@ -632,6 +632,16 @@ class VirtualClockLoop(asyncio.SelectorEventLoop):
     def time(self) -> float:
         return self.now
 
+    def run_scenario(self, scenario, *closables, timeout: float = 60.0) -> None:
+        """Run the coroutine ``scenario`` to its end (at most ``timeout`` virtual s), then close this loop and
+        ``closables``."""
+        try:
+            self.run_until_complete(asyncio.wait_for(scenario, timeout=timeout))
+        finally:
+            self.close()
+            for thing in closables:
+                thing.close()
+
 
 def button(teleop, label):
     return next(b for b in teleop.buttons.children if b.description == label)
@@ -658,11 +668,7 @@ def test_clicks_on_a_button_add_up_to_their_documented_distance_however_long_a_s
         while teleop.moving:
             await asyncio.sleep(0.05)
 
-    try:
-        loop.run_until_complete(asyncio.wait_for(scenario(), timeout=60.0))  # virtual seconds
-    finally:
-        loop.close()
-        teleop.close()
+    loop.run_scenario(scenario(), teleop)
     tol = rcm_edu.control.SPEC.tolerance
     path = np.linalg.norm(np.diff(tips, axis=0), axis=1).sum()
     assert path == pytest.approx(4 * tp.NUDGE_TIME * teleop.speed, abs=tol)
@@ -717,11 +723,7 @@ def test_a_key_held_inside_a_slow_app_jogs_about_as_long_as_it_is_held(sim, monk
         while teleop.moving:
             await asyncio.sleep(0.05)
 
-    try:
-        loop.run_until_complete(asyncio.wait_for(scenario(), timeout=60.0))  # virtual seconds
-    finally:
-        loop.close()
-        teleop.close()
+    loop.run_scenario(scenario(), teleop)
     tol = rcm_edu.control.SPEC.tolerance
     arc, off_radius, off_height = arc_about_the_z_axis(start, sim.tip_position())  # at home: right is a yaw
     assert max(abs(off_radius), abs(off_height)) < tol
