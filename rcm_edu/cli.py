@@ -61,8 +61,9 @@ def run_demo(out: Path, seed: int = 0, resolution: str = "1280x720") -> int:
 
     from PIL import Image, ImageDraw
 
-    from .app import ClickApp, centre_pixel, mark_pixel
+    from .app import ClickApp, centre_pixel
     from .params import CameraSpec
+    from .pictures import mark_pixel
 
     try:
         width, height = (int(n) for n in resolution.lower().split("x"))

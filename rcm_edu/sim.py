@@ -397,9 +397,16 @@ class RCMSim:
 
     # --- the camera -------------------------------------------------------------------------
 
-    def render(self) -> Frame:
-        """Render the eye-in-hand camera (TinyRenderer): colour, metric depth and body ids."""
-        cam = self.camera
+    def render(self, camera: PinholeCamera | CameraSpec | None = None) -> Frame:
+        """Render the eye-in-hand camera (TinyRenderer): colour, metric depth and body ids.
+
+        ``camera`` renders another camera model from the same pose (e.g. a small live preview);
+        by default the sim's own :attr:`camera`, the one a click is measured on.
+        """
+        instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", "RCMSim.render")
+        cam = self.camera if camera is None else camera
+        if isinstance(cam, CameraSpec):
+            cam = PinholeCamera.from_spec(cam)
         T = self.camera_pose()
         _, _, rgba, buffer, seg = pybullet.getCameraImage(
             cam.width, cam.height, view_matrix(T), cam.projection_matrix(),

@@ -54,7 +54,6 @@ input moves the tip about as far as its hold time says; a button click jogs its
 from __future__ import annotations
 
 import asyncio
-import io
 import math
 import time
 from collections import deque
@@ -65,10 +64,10 @@ import ipywidgets as widgets
 import numpy as np
 
 from . import control
-from ._pybullet import pybullet
 from .errors import ClosedError, InputError, InputTypeError
 from .kinematics import axis_distance_to_remote_centre, camera_pose, jacobian, tip_position
 from .params import CameraSpec, RCMParams
+from .pictures import jpeg
 from .sim import CONTROL_TIME_STEP, RCMSim
 from .validation import as_poses, as_vector, as_vectors, check_finite, describe, instance, is_real, real
 
@@ -741,18 +740,7 @@ class Teleop:
             callback(self)
 
     def _render_preview(self) -> bytes:
-        from PIL import Image
-
-        from .camera import view_matrix
-
-        cam = self._preview_camera
-        rgba = pybullet.getCameraImage(cam.width, cam.height, view_matrix(self.sim.camera_pose()),
-                                       cam.projection_matrix(), renderer=pybullet.ER_TINY_RENDERER,
-                                       physicsClientId=self.sim.client)[2]
-        rgb = np.reshape(np.asarray(rgba, dtype=np.uint8), (cam.height, cam.width, 4))[..., :3]
-        out = io.BytesIO()
-        Image.fromarray(rgb).save(out, format="JPEG", quality=85)
-        return out.getvalue()
+        return jpeg(self.sim.render(self._preview_camera).rgb, quality=85)
 
     def _status_html(self, q) -> str:
         """The status line: ``q`` (shown clipped) and, measured in PyBullet, the tip link and its axis's

@@ -390,3 +390,15 @@ def test_a_joint_just_past_its_limit_reads_as_at_it_and_one_further_past_is_refu
         name = ("theta1", "theta2", "d")[joint]
         assert re.fullmatch(rf"{name} = .* {unit} is outside .* by {outside:.2g} {unit}", result.message), (
             result.message)
+
+
+def test_render_with_another_camera_sees_the_same_scene_at_its_resolution():
+    """A preview camera renders from the same pose: the same body at the centre, its own size, the same depth
+    there within a pixel's worth of the larger image (both cameras share the field of view)."""
+    with RCMSim(camera=CameraSpec(320, 180)) as sim:
+        full = sim.render()
+        small = sim.render(CameraSpec(160, 90))
+    assert small.rgb.shape == (90, 160, 3) and small.camera.width == 160
+    np.testing.assert_array_equal(small.T_world_cam, full.T_world_cam)
+    assert small.seg[45, 80] == full.seg[90, 160]
+    assert abs(small.depth[45, 80] - full.depth[90, 160]) < 2e-3

@@ -231,6 +231,7 @@ CASES = [
     ("RCMSim(seed)", "seed", BAD_INT, lambda w, x: RCMSim(camera=SMALL, seed=x)),
     ("RCMSim(scene)", "scene", BAD_OBJECT, lambda w, x: RCMSim(camera=SMALL, scene=x)),
     ("RCMSim.reset(q)", "q", BAD_VECTOR, lambda w, x: w["sim"].reset(x)),
+    ("RCMSim.render(camera)", "camera", BAD_OBJECT, lambda w, x: w["sim"].render(x)),
     ("RCMSim.hold(q)", "q", optional(BAD_VECTOR), lambda w, x: w["sim"].hold(x)),
     ("RCMSim.link_pose(link)", "link", BAD_INT + [-1, -2, 99], lambda w, x: w["sim"].link_pose(x)),
     ("RCMSim.set_robot_collisions(enabled)", "enabled", [1, "yes", None],
@@ -338,7 +339,7 @@ NO_ARGUMENT = {
     # click's (u, v) are refused as results: see below
     "ClickApp": {"click", "home", "refresh", "close", "busy", "look_from_home", "home_view"},
     "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving"},
-    "RCMSim": {"render", "tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
+    "RCMSim": {"tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
                "model", "client"},
     "RobotModel": {"close", "closed", "client"},
     "Viewer": {"clear_mark", "clear_trail", "static_html", "close", "port_note", "url", "server_pid", "q", "trail",
