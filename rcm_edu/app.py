@@ -371,7 +371,7 @@ class ClickApp:
         self._busy = False
         self._task: asyncio.Task | None = None
         self._steps = None  # the pipeline generator the task drives
-        self._attached: list = []  # teleops attached with rcm_edu.teleop.attach: closed with the app
+        self._panels: list = []  # panels added with add_panel (e.g. rcm_edu.teleop.attach): closed with the app
         self._marker: np.ndarray | None = None
         self._view_off_shown = False
         self._state = "idle"
@@ -513,6 +513,19 @@ class ClickApp:
         self.refresh()
         self._set_message(f"camera at {width}x{height} px, f = {self.sim.camera.fx:.1f} px")
 
+    def add_panel(self, panel) -> None:
+        """Show ``panel.panel`` (a widget) below the app and close ``panel`` with the app.
+
+        :func:`rcm_edu.teleop.attach` adds a :class:`rcm_edu.Teleop` this way; any object with a
+        ``panel`` widget and a ``close()`` method will do.
+        """
+        self._check_open("add_panel")
+        if not isinstance(getattr(panel, "panel", None), widgets.Widget) or not callable(getattr(panel, "close", None)):
+            raise InputTypeError(f"ClickApp.add_panel: panel must have a `panel` widget and a close() method, "
+                                 f"got {describe(panel)}")
+        self._panels.append(panel)
+        self.widget.children = (*self.widget.children, panel.panel)
+
     def close(self) -> None:
         """Stop a motion in progress, close the widgets, an attached teleop and what the app made itself
         (its sim, its viewer).
@@ -530,9 +543,9 @@ class ClickApp:
             self._busy, self._state = False, "idle"
             self._task.cancel()
         self._task = self._steps = None
-        for teleop in self._attached:
-            teleop.close()
-        self._attached = []
+        for panel in self._panels:
+            panel.close()
+        self._panels = []
         for widget in self._owned:
             widget.close()
         if self._own_viewer and self.viewer is not None:

@@ -925,10 +925,10 @@ def attach(app, **kwargs) -> Teleop:
     the app's camera image (the frame a click is measured on) is re-rendered :data:`FOLLOW_PERIOD` s
     after its last render while moving and once when the robot stops.
 
-    ``app`` needs ``sim``, ``viewer``, ``busy``, ``refresh()`` and a ``widget`` (a Box) to append the
-    panel to; ``kwargs`` go to :class:`Teleop`. Returns the teleop.
+    ``app`` needs ``sim``, ``viewer``, ``busy``, ``refresh()`` and ``add_panel()``;
+    ``kwargs`` go to :class:`Teleop`. Returns the teleop.
     """
-    missing = [name for name in ("sim", "viewer", "busy", "refresh", "widget") if not hasattr(app, name)]
+    missing = [name for name in ("sim", "viewer", "busy", "refresh", "add_panel") if not hasattr(app, name)]
     if missing:
         raise InputTypeError(f"attach: app must be a rcm_edu.ClickApp, got {describe(app)} (no {', '.join(missing)})")
     rendered = [-math.inf]
@@ -944,7 +944,6 @@ def attach(app, **kwargs) -> Teleop:
 
     teleop = Teleop(app.sim, app.viewer, preview=None, blocked=blocked, **kwargs)
     teleop._follow = lambda: app.sim  # every entry point (command, home, the buttons) drives app.sim
-    getattr(app, "_attached", []).append(teleop)  # a ClickApp closes it with itself
     teleop.on_motion(follow)
-    app.widget.children = (*app.widget.children, teleop.panel)
+    app.add_panel(teleop)  # shown below the app, closed with it
     return teleop

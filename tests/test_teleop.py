@@ -377,7 +377,7 @@ def test_the_student_version_of_notebook_04b_runs_and_reports_its_three_open_exe
 
 
 class StandInApp:
-    """What :func:`rcm_edu.teleop.attach` uses of a click app: sim, viewer, busy, refresh(), widget."""
+    """What :func:`rcm_edu.teleop.attach` uses of a click app: sim, viewer, busy, refresh(), add_panel()."""
 
     def __init__(self, sim):
         import ipywidgets
@@ -388,6 +388,9 @@ class StandInApp:
 
     def refresh(self):
         self.frames.append(self.sim.q)
+
+    def add_panel(self, panel):
+        self.widget.children = (*self.widget.children, panel.panel)
 
 
 def test_attached_to_an_app_a_click_cancels_jogging_and_the_image_follows(sim):

@@ -231,6 +231,7 @@ CASES = [
     ("RCMSim(seed)", "seed", BAD_INT, lambda w, x: RCMSim(camera=SMALL, seed=x)),
     ("RCMSim(scene)", "scene", BAD_OBJECT, lambda w, x: RCMSim(camera=SMALL, scene=x)),
     ("RCMSim.reset(q)", "q", BAD_VECTOR, lambda w, x: w["sim"].reset(x)),
+    ("ClickApp.add_panel(panel)", "panel", BAD_OBJECT, lambda w, x: w["app"].add_panel(x)),
     ("RCMSim.render(camera)", "camera", BAD_OBJECT, lambda w, x: w["sim"].render(x)),
     ("RCMSim.hold(q)", "q", optional(BAD_VECTOR), lambda w, x: w["sim"].hold(x)),
     ("RCMSim.link_pose(link)", "link", BAD_INT + [-1, -2, 99], lambda w, x: w["sim"].link_pose(x)),
