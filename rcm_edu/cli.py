@@ -61,9 +61,10 @@ def run_demo(out: Path, seed: int = 0, resolution: str = "1280x720") -> int:
 
     from PIL import Image, ImageDraw
 
-    from .app import ClickApp, centre_pixel
     from .params import CameraSpec
     from .pictures import mark_pixel
+    from .pipeline import ClickSession, centre_pixel
+    from .sim import RCMSim
 
     try:
         width, height = (int(n) for n in resolution.lower().split("x"))
@@ -71,16 +72,18 @@ def run_demo(out: Path, seed: int = 0, resolution: str = "1280x720") -> int:
     except ValueError as exc:
         print(f"--resolution must be WIDTHxHEIGHT in pixels, e.g. 1280x720 ({exc})")
         return 2
-    with ClickApp(viewer=False, camera=camera, seed=seed, speed=math.inf, live=False) as app:
-        home_frame = app.frame
-        picture = home_frame.rgb
+    with RCMSim(camera=camera, seed=seed) as sim:  # the click pipeline without widgets
+        sim.set_robot_collisions(False)
+        session = ClickSession(sim, speed=math.inf)
+        picture = sim.render().rgb
         print(f"{'target':15s} {'pixel (u, v)':>16s} {'world point (mm)':>28s} {'tip error (mm)':>15s}  result")
         failures = 0
         labels = []
-        for body, target in zip(app.sim.target_ids, app.sim.scene.targets, strict=True):
-            app.home()
-            u, v = centre_pixel(app.frame, body)
-            result = app.click(u, v)
+        for body, target in zip(sim.target_ids, sim.scene.targets, strict=True):
+            session.home()
+            session.frame = sim.render()
+            u, v = centre_pixel(session.frame, body)
+            result = session.click(u, v)
             failures += not result.ok
             point = "" if result.p_world is None else ", ".join(f"{1e3 * x:7.2f}" for x in result.p_world)
             error = "" if result.error is None else f"{1e3 * result.error:.3f}"

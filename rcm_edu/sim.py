@@ -28,7 +28,7 @@ from .errors import (
     SimClosedError,
     UnreachableError,
 )
-from .kinematics import ik
+from .kinematics import ik, tip_position
 from .params import CameraSpec, RCMParams
 from .robot import JOINT_NAMES, LINK_NAMES, urdf
 from .scene import Box, Scene, Sphere, default_scene
@@ -61,6 +61,8 @@ SCENE_GROUP, ROBOT_GROUP = 1, 2
 #: 0 to 0.2 kg unknown to the model) up to 3.1e-6 m; 2e-5 m is 6 times that and moves the tip 20
 #: micrometres. Beyond these a joint really is outside its limits.
 LIMIT_TOLERANCE = (1e-4, 1e-4, 2e-5)
+#: The most waypoints :meth:`RCMSim.move_joints_steps` takes in one call.
+MAX_WAYPOINTS = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -635,6 +637,91 @@ class RCMSim:
         message = (f"tip reached {1e3 * error:.3f} mm from the target in {traj.duration:.3f} s + {hold:.3f} s"
                    + ("" if ok else f" (more than {1e3 * control.SPEC.tolerance:.1f} mm)"))
         return control.MoveResult(ok, message, self.q, tip, error, p, response)
+
+    def move_joints_steps(self, waypoints, controller=None, duration=None, hold=0.3, chunk: int = 50):
+        """Move the joints through ``waypoints`` (k, 3) under physics, one quintic leg to each, in order.
+
+        The waypoints are joint values ``(theta1, theta2, d)`` (rad, rad, m), run as they are: no
+        ``ik`` turns them into tip targets and back (which would choose theta1 again near the
+        vertical, where it is free, and undo the planner's choice). Each leg is a quintic from the
+        pose where the leg starts to its waypoint, lasting ``duration`` (s; one value or one per
+        leg) or by default the shortest within :func:`rcm_edu.control.velocity_limits` and
+        :meth:`acceleration_limits`, run with :meth:`run_steps` under ``controller`` (default
+        :meth:`default_controller`), then held ``hold`` s (one value or one per leg).
+
+        Returns a generator that yields the simulated time since the first leg began (s) every
+        ``chunk`` physics steps of each leg and returns one :class:`~rcm_edu.control.MoveResult` per
+        waypoint; its ``target`` is the waypoint's tip (``tip_position``), ``ok`` when PyBullet's tip
+        ends within ``SPEC.tolerance`` of it. Closing it early stops the motion where it is.
+
+        Bad input raises here, when it is called: :class:`~rcm_edu.errors.InputError` for NaN, a wrong
+        shape, more than :data:`MAX_WAYPOINTS` waypoints or a motion beyond
+        :data:`~rcm_edu.validation.MAX_MOTION_TIME` s in all; :class:`~rcm_edu.errors.JointLimitError`
+        for a waypoint outside the limits.
+
+        >>> with RCMSim(camera=CameraSpec(160, 90)) as sim:
+        ...     moves = _run_to_end(sim.move_joints_steps([[0.5, -1.0, 0.2], [0.5, -1.2, 0.25]]))
+        ...     [m.ok for m in moves], bool(abs(sim.q - [0.5, -1.2, 0.25]).max() < 1e-4)
+        ([True, True], True)
+        """
+        where = "RCMSim.move_joints_steps"
+        self.client  # noqa: B018 -- a closed sim raises SimClosedError when called, not at the first step
+        waypoints = self.params.check_q(as_vectors(waypoints, "waypoints", where=where), name="waypoints")
+        waypoints = waypoints[None] if waypoints.shape == (3,) else waypoints
+        if waypoints.ndim != 2 or not 1 <= len(waypoints) <= MAX_WAYPOINTS:
+            raise InputError(f"{where} takes 1 to {MAX_WAYPOINTS} waypoints of shape (3,), as an array (k, 3); "
+                             f"got shape {waypoints.shape}")
+        k = len(waypoints)
+        holds = self._per_leg(hold, k, "hold", where)
+        durations = [None] * k if duration is None else self._per_leg(duration, k, "duration", where, positive=True)
+        chunk = integer(chunk, "chunk", where, low=1, unit="physics steps")
+        if controller is not None and getattr(controller, "mode", None) not in ("torque", "position"):
+            raise InputTypeError(f"{where}: controller must be a rcm_edu.control controller, got "
+                                 f"{type(controller).__name__}")
+        starts = np.concatenate([self.q[None], waypoints[:-1]])
+        legs = [self._joint_leg(q0, q1, T) for q0, q1, T in zip(starts, waypoints, durations, strict=True)]
+        motion_time(sum(leg.duration for leg in legs) + sum(holds), "the legs' durations + holds", where)
+        return self._move_joints_steps(waypoints, controller or self.default_controller(), durations, holds, chunk,
+                                       where)
+
+    @staticmethod
+    def _per_leg(value, k: int, name: str, where: str, positive: bool = False) -> list[float]:
+        """``value`` (one duration in s, or one per leg) as ``k`` checked durations."""
+        if isinstance(value, (list, tuple, np.ndarray)):
+            values = real_array(value, name, where)
+            if values.shape != (k,):
+                raise InputError(f"{where}: {name} must be one value or {k} (one per waypoint), "
+                                 f"got shape {values.shape}")
+        else:
+            values = [value] * k
+        return [motion_time(x, f"{name}[{i}]", where, allow_zero=not positive) for i, x in enumerate(values)]
+
+    def _joint_leg(self, q0, q1, duration) -> control.JointTrajectory:
+        """The quintic of one leg: ``duration`` s, or the shortest within the velocity and acceleration limits."""
+        return control.quintic(q0, q1, duration, control.velocity_limits(), self.acceleration_limits(), self.params)
+
+    def _move_joints_steps(self, waypoints, controller, durations, holds, chunk, where):
+        """The generator of :meth:`move_joints_steps`, on checked arguments: each leg planned from where it starts."""
+        moves, elapsed = [], 0.0
+        for q1, duration, hold in zip(waypoints, durations, holds, strict=True):
+            traj = self._joint_leg(self.q, q1, duration)
+            steps = self._run_steps(*self._motion(traj, controller, hold, CONTROL_TIME_STEP, None, chunk, where))
+            while True:
+                try:
+                    t = next(steps)
+                except StopIteration as stop:
+                    response = stop.value
+                    break
+                yield elapsed + t
+            elapsed += float(response.t[-1])
+            target = tip_position(q1, self.params)
+            tip = self.tip_position()
+            error = float(np.linalg.norm(tip - target))
+            ok = error <= control.SPEC.tolerance
+            message = (f"tip reached {1e3 * error:.3f} mm from the waypoint's tip in {traj.duration:.3f} s + "
+                       f"{hold:.3f} s" + ("" if ok else f" (more than {1e3 * control.SPEC.tolerance:.1f} mm)"))
+            moves.append(control.MoveResult(ok, message, self.q, tip, error, target, response))
+        return tuple(moves)
 
     def acceleration_limits(self, samples: int = 256, share: float = 0.5) -> np.ndarray:
         """Joint accelerations (rad/s^2, rad/s^2, m/s^2) that use ``share`` of each actuator's effort.

@@ -9,7 +9,7 @@ import asyncio
 import html
 import io
 import math
-import time
+import selectors
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +19,10 @@ from oracles import exact_points, ray_hits
 from PIL import Image
 
 from rcm_edu import CameraSpec, RCMParams, RCMSim, camera_pose, fk, ik, tip_position
-from rcm_edu.app import APPROACH_DEPTH, ClickApp, approach_waypoints, centre_pixel, css_to_pixel
+from rcm_edu.app import LIVE_PERIOD, ClickApp
+from rcm_edu.pipeline import APPROACH_DEPTH, CHUNK_STEPS, approach_waypoints, centre_pixel, css_to_pixel
 from rcm_edu.scene import Box, Scene, default_scene
+from rcm_edu.sim import CONTROL_TIME_STEP
 
 P = RCMParams()
 APP_NOTEBOOK = Path(__file__).parent.parent / "apps" / "click_app.ipynb"
@@ -274,71 +276,118 @@ def test_a_click_whose_insertion_line_is_blocked_is_refused():
 # --- the page stays live while the needle moves ----------------------------------------------------------
 
 
-def test_the_motion_runs_as_a_task_a_second_click_is_refused_and_the_view_follows_the_needle():
+class VirtualClockLoop(asyncio.SelectorEventLoop):
+    """An asyncio loop on a virtual wall clock (:meth:`time`, s): waiting for a timer takes no real time, so a
+    motion paced to real time runs as fast as the machine goes and what happens when is deterministic."""
+
+    def __init__(self):
+        self.now = 0.0
+        loop = self
+
+        class Selector(selectors.DefaultSelector):
+            def select(self, timeout=None):
+                if timeout is None:
+                    raise RuntimeError("the scenario waits for nothing scheduled: it would never end")
+                loop.now += max(timeout, 0.0)  # idle until the next timer: jump to it
+                return super().select(0)
+
+        super().__init__(Selector())
+
+    def time(self) -> float:
+        return self.now
+
+    def run_scenario(self, scenario, timeout: float = 120.0):
+        """Run the coroutine ``scenario`` (at most ``timeout`` virtual s), close the loop; what it returned."""
+        try:
+            return self.run_until_complete(asyncio.wait_for(scenario, timeout=timeout))
+        finally:
+            self.close()
+
+
+def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_and_the_view_follows_the_needle():
+    """On a virtual clock: the motion's task waits for the loop's clock between chunks (the wall time it took is
+    its simulated time, within one chunk), other coroutines run all along, and the camera is re-rendered at
+    most every LIVE_PERIOD s while the needle moves."""
+    loop = VirtualClockLoop()
     with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True) as app:
         sim = app.sim
-        renders = []
+        renders = []  # (virtual time, q) of each camera render
         render = sim.render
 
-        def counting_render():
-            frame = render()
-            renders.append(frame.q)
+        def counting_render(*args, **kwargs):
+            frame = render(*args, **kwargs)
+            renders.append((loop.time(), frame.q))
             return frame
 
         sim.render = counting_render
         first = app.frame
         u, v = centre_pixel(first, sim.target_ids[0])
-        target = first.pixel_to_world(u, v)
+        exact, _ = exact_points(first, sim.scene, np.array([u]), np.array([v]))
+        ticks = []
 
-        async def main():
-            start = time.perf_counter()
+        async def ticker():
+            while True:
+                ticks.append(loop.time())
+                await asyncio.sleep(0.01)
+
+        async def scenario():
+            ticking = asyncio.ensure_future(ticker())
+            start = loop.time()
             task = app.handle_event(click_event(u, v, first.camera, (700.0, 393.75)))
             assert isinstance(task, asyncio.Task) and app.busy
-            ticks = 0
-            second = None
-            while not task.done():
-                ticks += 1
-                if ticks == 20:
-                    second = app.handle_event(click_event(*centre_pixel(first, sim.target_ids[1]), first.camera))
-                await asyncio.sleep(0.005)
-            return await task, second, ticks, time.perf_counter() - start
+            await asyncio.sleep(0.2)
+            assert app.busy and not task.done()
+            second = app.handle_event(click_event(*centre_pixel(first, sim.target_ids[1]), first.camera))
+            result = await task
+            end = loop.time()
+            ticking.cancel()
+            return result, second, start, end
 
-        result, second, ticks, wall = asyncio.run(main())
+        result, second, start, end = loop.run_scenario(scenario())
         assert result.ok, result.message
         assert not second.ok and "still moving" in second.message and "not queued" in second.message
-        assert np.linalg.norm(sim.tip_position() - target) < 1e-3  # the first click's point, not the second's
-        assert ticks >= 50  # the loop ran other coroutines all along
-        assert wall >= result.timings["simulated"] - 0.05  # paced to real time
-        moving = [q for q in renders[:-1]]
-        assert len(moving) >= 3 and np.ptp(np.array(moving), axis=0).max() > 0.05  # the eye-in-hand view moved
+        assert np.linalg.norm(sim.tip_position() - exact[0]) < 1e-3  # the first click's point, not the second's
+        simulated = result.timings["simulated"]
+        assert simulated > 1.0
+        # Paced: the last chunk's simulated time has passed on the clock; the steps after it are not waited for.
+        assert simulated - CHUNK_STEPS * CONTROL_TIME_STEP - 1e-9 <= end - start <= simulated + 1e-9
+        during = [t for t in ticks if start <= t <= end]
+        assert len(during) >= int((end - start) / 0.01) - 1  # the loop ran the ticker all along
+        moving = [(t, q) for t, q in renders if start < t < end]
+        times = np.array([t for t, _ in moving])
+        assert len(moving) >= int(simulated / LIVE_PERIOD) - 2 and (np.diff(times) >= LIVE_PERIOD - 1e-9).all()
+        assert np.ptp(np.array([q for _, q in moving]), axis=0).max() > 0.05  # the eye-in-hand view moved
 
 
 def test_closing_the_app_during_a_motion_stops_it_cleanly_and_closes_its_widgets_and_teleop():
     from rcm_edu.teleop import attach
 
+    loop = VirtualClockLoop()
     app = ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True)
     teleop = attach(app)
     sim = app.sim
     first = app.frame
     u, v = centre_pixel(first, sim.target_ids[0])
 
-    async def main():
+    async def scenario():
+        before = asyncio.all_tasks()  # this one and the loop's wait_for
         task = app.handle_event(click_event(u, v, first.camera))
-        await asyncio.sleep(0.3)
-        assert app.busy and not task.done()  # moving
+        await asyncio.sleep(0.3)  # virtual seconds: the motion, longer than a second, is under way
+        assert app.busy and not task.done()
+        q = sim.q
         app.close()  # raises nothing
         assert not app.busy
         await asyncio.sleep(0.05)
-        others = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
-        return task, others
+        return task, asyncio.all_tasks() - before, q
 
-    task, others = asyncio.run(main())
+    task, others, q = loop.run_scenario(scenario())
     assert task.cancelled()  # not ended on pybullet.error "Not connected"
-    assert others == []  # no task left running
+    assert not others  # no task left running
     assert sim.closed
-    assert all(w.comm is None for w in (app.widget, app.image, app.status, app.home_button, teleop.panel,
-                                        teleop.controller))
-    assert app._events.comm is None  # the ipyevents listener too
+    assert np.abs(q - P.home).max() > 1e-3  # it had moved
+    assert all(w.comm is None for w in (app.widget, app.view.image, app.status, app.view.home_button,
+                                        teleop.panel, teleop.controller))
+    assert app.view.events.comm is None  # the ipyevents listener too
 
 
 # --- the controls ---------------------------------------------------------------------------------------
@@ -351,31 +400,31 @@ def decode(jpeg):
 def test_controls_home_new_targets_resolution_and_views(small_app):
     app = small_app
     app.click(*centre_pixel(app.frame, app.sim.target_ids[0]))
-    app.home_button.click()
+    app.view.home_button.click()
     np.testing.assert_allclose(app.sim.tip_position(), tip_position(P.home, P), atol=1e-4)
     q = app.sim.q
     old = app.sim
-    app.targets_button.click()
+    app.view.targets_button.click()
     assert app.seed == 1 and app.sim is not old and old.closed
     assert app.sim.scene == default_scene(1)
     np.testing.assert_allclose(app.sim.q, q, atol=1e-12)
     assert app.frame.q is not None and set(app.sim.target_ids) <= set(np.unique(app.frame.seg))
-    app.resolution_menu.value = (1280, 720)
-    assert app.frame.rgb.shape == (720, 1280, 3) and decode(app.image.value).shape == (720, 1280, 3)
-    app.resolution_menu.value = (640, 360)
-    rgb = decode(app.image.value)
-    app.view.value = "depth"
-    depth = decode(app.image.value).astype(int)
+    app.view.resolution_menu.value = (1280, 720)
+    assert app.frame.rgb.shape == (720, 1280, 3) and decode(app.view.image.value).shape == (720, 1280, 3)
+    app.view.resolution_menu.value = (640, 360)
+    rgb = decode(app.view.image.value)
+    app.view.mode.value = "depth"
+    depth = decode(app.view.image.value).astype(int)
     assert np.abs(depth[..., 0] - depth[..., 2]).max() < 16  # grey (JPEG keeps it nearly so)
     near = np.unravel_index(np.argmin(app.frame.depth), app.frame.depth.shape)
     far = np.unravel_index(np.argmax(np.where(app.frame.surface, app.frame.depth, 0)), app.frame.depth.shape)
     assert depth[near][0] > depth[far][0] + 100  # near is bright
-    app.view.value = "segmentation"
-    seg = decode(app.image.value).astype(int)
+    app.view.mode.value = "segmentation"
+    seg = decode(app.view.image.value).astype(int)
     u, v = centre_pixel(app.frame, app.sim.target_ids[0]).astype(int)
     assert np.abs(seg[v, u] - 255 * np.array(app.sim.scene.targets[0].rgba[:3])).max() < 40
-    app.view.value = "RGB"
-    assert np.abs(decode(app.image.value).astype(int) - rgb).mean() < 2
+    app.view.mode.value = "RGB"
+    assert np.abs(decode(app.view.image.value).astype(int) - rgb).mean() < 2
 
 
 STATUS_FIELDS = ("state", "image", "clicks", "pixel", "body", "depth", "p_cam", "p_world", "q_target", "tip", "error",
@@ -399,7 +448,7 @@ def test_look_from_home_shows_the_home_view_without_moving_the_needle_and_a_clic
     assert app.click(*centre_pixel(app.frame, red)).ok
     assert blue not in app.frame.seg  # after the move the camera no longer sees the blue box
     q, qd = app.sim.q, app.sim.qd
-    app.home_view_toggle.value = True  # the button in the page
+    app.view.home_view_toggle.value = True  # the button in the page
     assert app.home_view and status_field(app, "image") == "from the home pose"
     np.testing.assert_array_equal(app.sim.q, q)  # the needle has not moved, not even its velocities
     np.testing.assert_array_equal(app.sim.qd, qd)
@@ -412,10 +461,10 @@ def test_look_from_home_shows_the_home_view_without_moving_the_needle_and_a_clic
     assert result.ok and result.body == "blue box", result.message
     np.testing.assert_allclose(result.q_start, q)  # it started from where the needle rested
     assert np.linalg.norm(app.sim.tip_position() - exact[0]) < 1e-3
-    assert not app.home_view and not app.home_view_toggle.value  # the live view again
+    assert not app.home_view and not app.view.home_view_toggle.value  # the live view again
     assert status_field(app, "image") == "the camera now"
-    app.home_view_toggle.value = True
-    app.home_view_toggle.value = False  # back to the live view by hand
+    app.view.home_view_toggle.value = True
+    app.view.home_view_toggle.value = False  # back to the live view by hand
     assert not app.home_view and app.frame.T_world_cam == pytest.approx(app.sim.camera_pose(), abs=1e-12)
 
 

@@ -6,17 +6,10 @@ import re
 import pytest
 
 from rcm_edu import CameraSpec
-from rcm_edu.app import (
-    MAX_APP_RESOLUTION,
-    MAX_QUERY_SEED,
-    RESOLUTIONS,
-    RESULTS_KEPT,
-    AppQuery,
-    ClickApp,
-    bad_query_html,
-    parse_query,
-)
+from rcm_edu.app import ClickApp
 from rcm_edu.errors import InputError
+from rcm_edu.pipeline import RESULTS_KEPT
+from rcm_edu.query import MAX_APP_RESOLUTION, MAX_QUERY_SEED, RESOLUTIONS, AppQuery, bad_query_html, parse_query
 
 #: Every bad query: too large, overflowing, not numbers, empty, negative, repeated, unknown, too long.
 BAD_QUERIES = [

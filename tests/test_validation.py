@@ -333,12 +333,36 @@ CASES = [
     ("Viewer.cell(height)", "height", BAD_INT + [0], lambda w, x: w["viewer"].cell(height=x)),
     ("Viewer.cell(static)", "static", [1, "yes"], lambda w, x: w["viewer"].cell(static=x)),
     ("Viewer.save_html(path)", "path", [None, 1, True], lambda w, x: w["viewer"].save_html(x)),
+    # --- the headless click pipeline (rcm_edu.pipeline), the app's ik and RCMSim's joint waypoints (issue 15)
+    ("ClickApp(ik)", "ik", [1, "x", None], lambda w, x: ClickApp(w["sim"], viewer=False, ik=x)),
+    ("ClickApp.speed", "speed", NOT_REAL + [NAN, 0.0, -1.0], lambda w, x: setattr(w["app"], "speed", x)),
+    ("RCMSim.move_joints_steps(waypoints)", "waypoints", BAD_VECTOR + [[HOME] * 17],
+     lambda w, x: w["sim"].move_joints_steps(x)),
+    ("RCMSim.move_joints_steps(duration)", "duration",
+     [x for x in optional(BAD_POSITIVE) if not isinstance(x, (list, tuple))] + [3600.0, [0.5, 0.5], [NAN], [[0.5]]],
+     lambda w, x: w["sim"].move_joints_steps(HOME, duration=x)),
+    ("RCMSim.move_joints_steps(hold)", "hold",
+     [x for x in BAD_REAL if not isinstance(x, (list, tuple))] + [-0.1, 1e7, [0.1, 0.2], [-1.0]],
+     lambda w, x: w["sim"].move_joints_steps(HOME, hold=x)),
+    ("RCMSim.move_joints_steps(chunk)", "chunk", BAD_INT + [0], lambda w, x: w["sim"].move_joints_steps(HOME, chunk=x)),
+    ("RCMSim.move_joints_steps(controller)", "controller", ["pd", 1, True],
+     lambda w, x: w["sim"].move_joints_steps(HOME, x)),
+    ("plan_click(u)", "u", ["10", True, None, 1j, NAN, INF, [10.0]],
+     lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], x, 45, HOME, P, w["sim"])),
+    ("plan_click(v)", "v", ["10", True, None, 1j, NAN, INF, [10.0]],
+     lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], 80, x, HOME, P, w["sim"])),
+    ("plan_click(q)", "q", BAD_VECTOR, lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], 80, 45, x, P, w["sim"])),
+    ("plan_click(ik)", "ik", [1, "x", None],
+     lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], 80, 45, HOME, P, w["sim"], ik=x)),
+    ("event_pixel(event)", "event", [{}, {**GOOD_EVENT, "clientX": "a"}, {**GOOD_EVENT, "clientY": None}],
+     lambda w, x: rcm_edu.pipeline.event_pixel(x, 160, 90)),
 ]
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.
 NO_ARGUMENT = {
     # click's (u, v) are refused as results: see below
-    "ClickApp": {"click", "home", "refresh", "close", "busy", "look_from_home", "home_view"},
+    "ClickApp": {"click", "home", "refresh", "close", "busy", "look_from_home", "home_view", "sim", "frame", "results",
+                 "clicks"},
     "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving"},
     "RCMSim": {"tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
                "model", "client"},
