@@ -1,0 +1,251 @@
+"""The headless click pipeline (``rcm_edu.pipeline``) and the joint waypoints it runs.
+
+Oracles: the exact first hit of a pixel's ray with the scene geometry (``tests/oracles.py``), PyBullet's
+tip link and joint states, ``tip_position`` (forward kinematics) of the joints an IK returns, and a fresh
+Python process whose ``sys.modules`` shows what the pipeline imported.
+"""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from oracles import exact_points
+
+import rcm_edu
+from rcm_edu import CameraSpec, RCMParams, RCMSim, tip_position
+from rcm_edu.errors import InputError, UnreachableError
+from rcm_edu.pipeline import (
+    CLICK_TOLERANCE,
+    LEG_NAMES,
+    ClickSession,
+    approach_legs,
+    approach_waypoints,
+    centre_pixel,
+    plan_click,
+)
+from rcm_edu.sim import LIMIT_TOLERANCE, _run_to_end
+
+P = RCMParams()
+SMALL = CameraSpec(640, 360)
+TESTS = Path(__file__).parent
+
+
+@pytest.fixture
+def sim():
+    with RCMSim(camera=SMALL) as s:
+        s.set_robot_collisions(False)
+        yield s
+
+
+def other_branch_ik(p, params=None, q_ref=None):
+    """The cos(theta2) < 0 solution: theta1 half a turn on, theta2 mirrored about -pi/2 (past its limit)."""
+    theta1, theta2, d = rcm_edu.ik(p, params, q_ref=q_ref)
+    return np.array([math.remainder(theta1 + math.pi, 2 * math.pi), -math.pi - theta2, d])
+
+
+def test_plan_click_runs_on_a_rendered_frame_in_a_process_without_widgets_or_meshcat():
+    code = f"""
+import json, sys
+sys.path.insert(0, {str(TESTS)!r})
+import numpy as np
+from oracles import exact_points
+from rcm_edu import CameraSpec, RCMSim
+from rcm_edu.pipeline import ClickSession, centre_pixel, plan_click
+with RCMSim(camera=CameraSpec(640, 360)) as sim:
+    sim.set_robot_collisions(False)
+    frame = sim.render()
+    u, v = centre_pixel(frame, sim.target_ids[0])
+    plan = plan_click(frame, u, v, sim.q, sim.params, sim)
+    session = ClickSession(sim, speed=float("inf"))
+    session.frame = frame
+    result = session.click(u, v)
+    exact, _ = exact_points(frame, sim.scene, np.array([u]), np.array([v]))
+    print(json.dumps({{"plan": [plan.ok, plan.name, list(plan.legs)], "ok": result.ok,
+                      "miss": float(np.linalg.norm(sim.tip_position() - exact[0])),
+                      "loaded": sorted(m for m in ("ipywidgets", "meshcat", "ipyevents", "IPython")
+                                       if m in sys.modules)}}))
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["loaded"] == []
+    assert out["plan"] == [True, "red box", list(LEG_NAMES)]
+    assert out["ok"] and out["miss"] < CLICK_TOLERANCE
+
+
+def test_a_plan_reads_the_pixel_once_and_its_points_agree_with_the_frame(sim):
+    frame = sim.render()
+    u, v = centre_pixel(frame, sim.target_ids[1]) + [0.3, -0.2]
+    plan = plan_click(frame, u, v, sim.q, P, sim)
+    assert plan.ok and plan.name == sim.names[sim.target_ids[1]], plan.message
+    np.testing.assert_array_equal(plan.pixel, [u, v])
+    assert plan.p_cam[2] == plan.depth == frame.depth[int(round(v)), int(round(u))]  # z is the metric depth
+    np.testing.assert_allclose(plan.p_world, frame.pixel_to_world(u, v), atol=1e-12)
+    exact, _ = exact_points(frame, sim.scene, np.array([u]), np.array([v]))
+    assert np.linalg.norm(plan.p_world - exact[0]) < 1e-4  # on the true surface
+    np.testing.assert_allclose(tip_position(plan.q_target, P), plan.p_world, atol=1e-9)
+    np.testing.assert_allclose(plan.waypoints, approach_waypoints(sim.q, plan.q_target, P), atol=0)
+    assert plan.legs == LEG_NAMES and set(plan.timings) == {"pixel to world", "ik", "line check"}
+
+
+def test_the_waypoints_run_directly_reach_the_exact_surface_and_every_joint_target(sim):
+    frame = sim.render()
+    session = ClickSession(sim, speed=math.inf)
+    session.frame = frame
+    u, v = centre_pixel(frame, sim.target_ids[2])
+    plan = session.plan(u, v)
+    result = session.click(u, v)
+    assert result.ok, result.message
+    exact, _ = exact_points(frame, sim.scene, np.array([u]), np.array([v]))
+    assert np.linalg.norm(sim.link_pose(sim.tip_link)[:3, 3] - exact[0]) < CLICK_TOLERANCE
+    assert len(result.moves) == len(plan.waypoints) == 3
+    for move, waypoint in zip(result.moves, plan.waypoints, strict=True):
+        # Each leg ended at its joint waypoint (PyBullet's joint states, logged), not merely at its tip.
+        assert np.abs(move.response.q[-1] - waypoint).max() < 10 * max(LIMIT_TOLERANCE)
+    assert session.results[-1] is result and session.clicks == 1 and not session.busy
+
+
+def test_the_joints_of_the_given_ik_are_the_ones_that_run(sim):
+    """A student's IK, half a millimetre off (within the click's tolerance): the plan takes its joints, and the
+    needle ends where they put it (forward kinematics), not at the clicked point."""
+    calls = []
+
+    def offset_ik(p, params=None, q_ref=None):
+        calls.append((np.array(p), np.array(q_ref)))
+        return rcm_edu.ik(np.asarray(p) + [0.0, 0.0, 5e-4], params, q_ref=q_ref)
+
+    frame = sim.render()
+    session = ClickSession(sim, ik=offset_ik, speed=math.inf)
+    session.frame = frame
+    u, v = centre_pixel(frame, sim.target_ids[0])
+    q_start = sim.q
+    result = session.click(u, v)
+    assert result.ok, result.message
+    [(p, q_ref)] = calls
+    np.testing.assert_array_equal(p, result.p_world)
+    np.testing.assert_array_equal(q_ref, q_start)
+    aimed = tip_position(result.q_target, P)
+    assert np.linalg.norm(aimed - result.p_world) == pytest.approx(5e-4, abs=1e-9)
+    assert np.linalg.norm(sim.tip_position() - aimed) < 1e-4  # PyBullet's tip where the student's joints put it
+    assert result.error == pytest.approx(5e-4, abs=1e-4)
+
+
+def test_joint_waypoints_keep_theta1_at_the_vertical_where_a_tip_round_trip_loses_it():
+    """Straight below the remote centre theta1 is free. ``move_joints_steps`` runs the joints given;
+    ``move_tip_to`` of the same tip solves ik again (q_ref = now) and keeps the theta1 it had."""
+    start, target = np.array([0.3, -1.0, 0.2]), np.array([1.1, -math.pi / 2, 0.2])
+    with RCMSim(camera=CameraSpec(160, 90)) as sim:
+        sim.reset(start)
+        moves = _run_to_end(sim.move_joints_steps(target))
+        assert moves[0].ok, moves[0].message
+        assert sim.q[0] == pytest.approx(1.1, abs=1e-3) and sim.q[1] == pytest.approx(-math.pi / 2, abs=1e-4)
+        tip = sim.tip_position()
+        sim.reset(start)
+        assert sim.move_tip_to(tip).ok
+        assert sim.q[0] == pytest.approx(0.3, abs=1e-3)  # the round trip through ik: theta1 did not turn
+
+
+@pytest.mark.parametrize("ik, words", [
+    (other_branch_ik, "out of reach"),
+    (lambda p, params=None, q_ref=None: (_ for _ in ()).throw(UnreachableError("no, says the student's ik")),
+     "no, says the student's ik"),
+    (lambda p, params=None, q_ref=None: rcm_edu.ik(np.asarray(p) + [0.005, 0.0, 0.0], params, q_ref=q_ref),
+     "put the tip 5.000 mm from the clicked point"),
+])
+def test_a_custom_ik_that_declines_misses_or_leaves_the_limits_refuses_the_click_and_nothing_moves(sim, ik, words):
+    frame = sim.render()
+    u, v = centre_pixel(frame, sim.target_ids[0])
+    plan = plan_click(frame, u, v, sim.q, P, sim, ik=ik)
+    assert not plan.ok and words in plan.message, plan.message
+    assert plan.waypoints.shape == (0, 3) and plan.legs == ()
+    session = ClickSession(sim, ik=ik, speed=math.inf)
+    session.frame = frame
+    q = sim.q
+    result = session.click(u, v)
+    assert not result.ok and result.message == plan.message
+    np.testing.assert_array_equal(sim.q, q)
+
+
+def test_the_other_branch_is_a_true_ik_solution_past_theta2_s_limit():
+    """The oracle of the first case above: fk of the other branch reaches the point, and its theta2 is outside."""
+    p = np.array([-0.15, 0.05, 0.02])
+    q = other_branch_ik(p, P)
+    np.testing.assert_allclose(tip_position(q, P), p, atol=1e-12)
+    assert q[1] < P.theta2_limits[0] - 0.1
+
+
+def test_declined_clicks_are_plans_with_a_reason_and_malformed_ones_raise(sim):
+    sim.reset((0.0, -0.35, 0.3))  # the needle 20 degrees down: the camera sees past the table
+    frame = sim.render()
+    background = np.argwhere(frame.seg == -1)[0][::-1]
+    robot = np.argwhere(frame.seg == sim.robot_id)[0][::-1]
+    for (u, v), words in ((background, "sees no surface"), (robot, "on the robot itself"),
+                          ((640, 10), "outside the 640x360 image"), ((10**400, 3), "far outside the image")):
+        plan = plan_click(frame, u, v, sim.q, P, sim)
+        assert not plan.ok and words in plan.message, plan.message
+        assert plan.waypoints.shape == (0, 3)
+    for u, error in ((math.nan, "not finite"), ("10", "two real numbers")):
+        with pytest.raises(InputError, match=error):
+            plan_click(frame, u, 3, sim.q, P, sim)
+
+
+def test_a_blocked_line_is_declined_through_the_worlds_scene_hit(sim):
+    """A stand-in world whose caster reports an object half-way: the plan names it and plans nothing."""
+    frame = sim.render()
+    u, v = centre_pixel(frame, sim.target_ids[0])
+
+    class Blocked:
+        names, robot_id = sim.names, sim.robot_id
+
+        @staticmethod
+        def scene_hit(start, end):
+            return sim.target_ids[1], (np.asarray(start) + np.asarray(end)) / 2
+
+    plan = plan_click(frame, u, v, sim.q, P, Blocked())
+    assert not plan.ok and f"passes through the {sim.names[sim.target_ids[1]]}" in plan.message, plan.message
+    assert plan.waypoints.shape == (0, 3)
+
+
+def test_approach_legs_leave_out_the_legs_with_nothing_to_do():
+    retracted, target = [0.0, -1.0, 0.08], [0.3, -0.8, 0.3]
+    names, waypoints = approach_legs(retracted, target, P)
+    assert names == ("re-aim", "insert")
+    np.testing.assert_array_equal(waypoints, approach_waypoints(retracted, target, P)[1:])
+    names, waypoints = approach_legs([0.3, -0.8, 0.2], target, P)  # aimed already: retract, then insert
+    assert names == ("retract", "insert")
+    assert approach_legs(target, target, P)[0] == () and approach_legs(target, target, P)[1].shape == (0, 3)
+
+
+def test_a_plan_made_before_the_robot_moved_is_refused(sim):
+    frame = sim.render()
+    session = ClickSession(sim, speed=math.inf)
+    session.frame = frame
+    plan = session.plan(*centre_pixel(frame, sim.target_ids[0]))
+    sim.reset([0.2, -1.0, 0.2])
+    result = _run_to_end(session.click_steps(plan))
+    assert not result.ok and "moved since the click was planned" in result.message
+    np.testing.assert_allclose(sim.q, [0.2, -1.0, 0.2], atol=1e-12)
+
+
+def test_move_joints_steps_takes_one_hold_per_leg_and_yields_the_time_since_the_first_leg():
+    with RCMSim(camera=CameraSpec(160, 90)) as sim:
+        waypoints = [[0.2, -1.0, 0.2], [0.2, -1.1, 0.25]]
+        steps = sim.move_joints_steps(waypoints, hold=[0.1, 0.2], chunk=20)
+        times = []
+        while True:
+            try:
+                times.append(next(steps))
+            except StopIteration as stop:
+                moves = stop.value
+                break
+        assert [m.ok for m in moves] == [True, True]
+        durations = [float(m.response.t[-1]) for m in moves]
+        assert np.all(np.diff(times) > 0) and times[-1] <= sum(durations) + 1e-12
+        assert max(times) > durations[0]  # the second leg's times go on from the first's end
+        np.testing.assert_allclose(sim.q, waypoints[-1], atol=1e-4)
+        for move, waypoint, hold in zip(moves, waypoints, (0.1, 0.2), strict=True):
+            np.testing.assert_allclose(move.target, tip_position(waypoint, P), atol=0)
+            assert move.response.t[-1] >= hold
