@@ -130,7 +130,9 @@ class ClickApp:
         The frame on screen: clicks are read from it. The camera's frame at the robot's pose, or
         after :meth:`look_from_home` the one from the home pose.
     widget : ipywidgets.VBox
-        What a notebook displays.
+        What a notebook displays; ``status`` its status panel (HTML).
+    view : ClickView
+        Its widgets (``view.image``, ``view.mode``, ``view.home_button``, ...) and what they show.
     results : collections.deque of ClickResult
         The last :data:`RESULTS_KEPT` clicks and home moves, refused ones included, oldest first.
     clicks : int
@@ -490,18 +492,20 @@ class ClickView:
         self.set_home_view(False)  # the frames shown while moving are live ones
         self._last_live = None
 
-    def on_chunk(self, now: float) -> None:
-        """Between physics chunks: the 3-D view follows the needle, the camera every :data:`LIVE_PERIOD` s."""
+    def on_chunk(self, clock) -> None:
+        """Between physics chunks: the 3-D view follows the needle, the camera every :data:`LIVE_PERIOD` s of
+        ``clock`` (the runner's wall clock) counted from the end of the last render, so that a render slower
+        than the period (1280x720 on a busy machine) still leaves the physics that long between two."""
         if not self.app.live:
             return
         if self.app.viewer is not None:
             self.app.viewer.show(self.session.sim.q)
         if self._last_live is None:
-            self._last_live = now
-        elif now - self._last_live >= LIVE_PERIOD:
+            self._last_live = clock()
+        elif clock() - self._last_live >= LIVE_PERIOD:
             self.show(self.session.sim.render(), home_view=False)
             self.show_status()
-            self._last_live = now
+            self._last_live = clock()
 
     def on_result(self, result: ClickResult) -> None:
         """A result recorded: the status shows it (refused during a motion: only its message)."""

@@ -278,7 +278,8 @@ def plan_click(frame: Frame, u, v, q, params: RCMParams | None, world: ClickWorl
         return ClickPlan(False, f"{at} is on the robot itself (its needle): click a target or the table", **known)
     t = time.perf_counter()
     if not frame.surface[iv, iu]:
-        return ClickPlan(False, f"{at} sees no surface within {frame.camera.far:g} m: nothing there to reach", **known)
+        return ClickPlan(False, f"pixel ({pixel[0]:g}, {pixel[1]:g}) sees no surface within {frame.camera.far:g} m: "
+                                "nothing there to reach", **known)
     depth = float(frame.depth[iv, iu])
     p_cam = frame.camera.pixel_to_camera(pixel[0], pixel[1], depth)
     p_world = camera_to_world(p_cam, frame.T_world_cam)
@@ -417,7 +418,7 @@ class ClickSession:
         Playback speed, simulated seconds per wall second (``math.inf``: as fast as possible).
     on_start, on_chunk, on_finish, on_idle, on_result : callable, optional
         What a UI shows: ``on_start(plan)`` when a motion is submitted (``plan`` None for a move
-        home), ``on_chunk(now)`` between two physics chunks (``now``: the runner's clock, s),
+        home), ``on_chunk(clock)`` between two physics chunks (``clock()``: the runner's wall clock, s),
         ``on_finish()`` when a motion has ended, before its result is made (a UI shows its final view
         there: the result's ``"final view"`` timing), ``on_idle()`` once a motion has stopped,
         however it stopped, and ``on_result(result)`` when a result is recorded.
@@ -599,7 +600,7 @@ class ClickSession:
                     simulated = next(steps)
                 except StopIteration as stop:
                     return self._end(stop.value)
-                self.on_chunk(time.perf_counter())
+                self.on_chunk(time.perf_counter)
                 delay = simulated / self.speed - (time.perf_counter() - wall0)
                 if delay > 0:
                     time.sleep(delay)
@@ -617,7 +618,7 @@ class ClickSession:
                     simulated = next(steps)
                 except StopIteration as stop:
                     return self._end(stop.value)
-                self.on_chunk(loop.time())
+                self.on_chunk(loop.time)
                 await asyncio.sleep(max(simulated / self.speed - (loop.time() - wall0), 0.0))
         except asyncio.CancelledError:
             steps.close()

@@ -359,6 +359,33 @@ def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_
         assert np.ptp(np.array([q for _, q in moving]), axis=0).max() > 0.05  # the eye-in-hand view moved
 
 
+def test_a_render_slower_than_the_live_period_still_leaves_the_physics_that_long_between_two_renders():
+    """Each render takes 0.5 s of the virtual clock (1280x720 on a busy machine): the next one waits LIVE_PERIOD
+    after its end, so renders are at least 0.5 s + LIVE_PERIOD apart, not one per physics chunk."""
+    loop = VirtualClockLoop()
+    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True) as app:
+        render = app.sim.render
+        starts = []
+
+        def slow_render(*args, **kwargs):
+            starts.append(loop.time())
+            loop.now += 0.5
+            return render(*args, **kwargs)
+
+        app.sim.render = slow_render
+        u, v = centre_pixel(app.frame, app.sim.target_ids[0])
+
+        async def scenario():
+            return await app.handle_event(click_event(u, v, app.frame.camera))
+
+        result = loop.run_scenario(scenario())
+        assert result.ok, result.message
+        chunks = sum(math.ceil(len(m.response.t) / CHUNK_STEPS) for m in result.moves)
+        moving = starts[:-1]  # the last is the final view
+        assert 2 <= len(moving) < chunks / 3
+        assert (np.diff(moving) >= 0.5 + LIVE_PERIOD - 1e-9).all()
+
+
 def test_closing_the_app_during_a_motion_stops_it_cleanly_and_closes_its_widgets_and_teleop():
     from rcm_edu.teleop import attach
 
