@@ -8,7 +8,8 @@ import time
 import numpy as np
 
 from rcm_edu import CameraSpec, PinholeCamera, RCMParams, ik
-from rcm_edu.app import ClickApp, approach_waypoints
+from rcm_edu.app import ClickApp
+from rcm_edu.pipeline import approach_waypoints
 from rcm_edu.scene import Box, Sphere
 from tests.oracles import exact_points, well_conditioned
 

@@ -258,6 +258,9 @@ def plan_click(frame: Frame, u, v, q, params: RCMParams | None, world: ClickWorl
     >>> abs(float(plan.p_world[2])) < 1e-5  # on the table top
     True
     """
+    if not all(hasattr(frame, name) for name in ("seg", "depth", "surface", "camera", "T_world_cam")):
+        raise InputTypeError(f"plan_click: frame must be a rendered Frame (rcm_edu.RCMSim.render), got "
+                             f"{describe(frame)}")
     params = default(params, RCMParams, "params", "plan_click")
     q = params.check_q(q, name="q")
     if q.shape != (3,):

@@ -531,3 +531,33 @@ def test_the_voila_app_shows_a_message_not_a_traceback_for_a_bad_query(monkeypat
     page = namespace["page"]._repr_html_()  # plain HTML: in the page Voila sends, no widget needed
     assert "The app did not start" in page and html.escape(says) in page
     assert "app" not in namespace  # refused before the app (and its camera) exists
+
+
+def test_the_app_plans_with_the_ik_it_is_given_and_shows_its_refusal():
+    """A student's IK drives the app: its joints are planned (its calls are seen), its refusal is the click's."""
+    from rcm_edu.errors import UnreachableError
+
+    calls = []
+
+    def student_ik(p, params=None, q_ref=None):
+        calls.append(np.array(p))
+        if len(calls) > 1:
+            raise UnreachableError("my ik gives up on the second click")
+        return ik(p, params, q_ref=q_ref)
+
+    with ClickApp(viewer=False, camera=SMALL, speed=math.inf, live=False, ik=student_ik) as app:
+        red, blue = app.sim.target_ids[0], app.sim.target_ids[2]
+        first = app.click(*centre_pixel(app.frame, red))
+        assert first.ok, first.message
+        np.testing.assert_array_equal(calls[0], first.p_world)
+        app.look_from_home()
+        q = app.sim.q
+        second = app.click(*centre_pixel(app.frame, blue))
+        assert_refused(app, second, "my ik gives up on the second click")
+        np.testing.assert_array_equal(app.sim.q, q)
+
+
+def test_an_event_that_is_not_a_click_is_refused_as_a_result_and_not_counted(small_app):
+    result = small_app.handle_event({"type": "mousemove", "clientX": 3.0})
+    assert not result.ok and "is not a click" in result.message
+    assert small_app.clicks == 0 and len(small_app.results) == 0

@@ -17,7 +17,7 @@ from oracles import exact_points
 from test_serve import app_server
 
 from rcm_edu import CameraSpec, RCMSim
-from rcm_edu.app import centre_pixel
+from rcm_edu.pipeline import centre_pixel
 
 pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
 

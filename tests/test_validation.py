@@ -349,6 +349,8 @@ CASES = [
      lambda w, x: w["sim"].move_joints_steps(HOME, x)),
     ("plan_click(u)", "u", ["10", True, None, 1j, NAN, INF, [10.0]],
      lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], x, 45, HOME, P, w["sim"])),
+    ("plan_click(frame)", "frame", BAD_OBJECT + [None],
+     lambda w, x: rcm_edu.pipeline.plan_click(x, 80, 45, HOME, P, w["sim"])),
     ("plan_click(v)", "v", ["10", True, None, 1j, NAN, INF, [10.0]],
      lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], 80, x, HOME, P, w["sim"])),
     ("plan_click(q)", "q", BAD_VECTOR, lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], 80, 45, x, P, w["sim"])),
