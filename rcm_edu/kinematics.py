@@ -4,9 +4,17 @@ The formulas come from :mod:`rcm_edu.symbolic` through the generated module
 ``rcm_edu._generated``; this module adds input checks, the joint limits and the choice of
 solution (``q_ref``). Units: m and rad. Introduced in ``notebooks/01_fk.ipynb`` and
 ``notebooks/02_ik.ipynb``.
+
+One pose or point (a list, tuple or 1-D array of three finite floats) takes the generated
+``*_one`` functions on Python floats, a few microseconds instead of numpy's ~100 on 3-vectors;
+anything else, and every case that needs a choice or an error message, takes the array path.
+Both evaluate the same generated expressions (``tests/test_kinematics.py`` compares them).
 """
 
 from __future__ import annotations
+
+import functools
+import math
 
 import numpy as np
 
@@ -22,9 +30,45 @@ SINGULAR_RADIUS = 1e-12
 LIMIT_TOLERANCE = 1e-9
 
 
+#: The element types a one-vector fast path reads as they are (``bool`` is not one: it is refused).
+_PLAIN_REALS = (float, int, np.float64)
+
+
 def _joints(q, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     q = as_vectors(q, "q", where=where)
     return q[..., 0], q[..., 1], q[..., 2]
+
+
+@functools.cache
+def _default_params() -> RCMParams:
+    return RCMParams()
+
+
+def _params(params, where: str) -> RCMParams:
+    """``params``, or the default :class:`RCMParams` (made once: it is immutable)."""
+    return _default_params() if params is None else default(params, RCMParams, "params", where)
+
+
+def _one_vector(x) -> tuple[float, float, float] | None:
+    """``x`` as three Python floats when it is plainly one finite real 3-vector (a list or tuple of floats
+    or ints, or a float array of shape (3,)), else None: the array path then validates ``x`` and says
+    what is wrong with it."""
+    if type(x) is np.ndarray:
+        if x.shape != (3,) or x.dtype != np.float64:
+            return None
+        a, b, c = x.tolist()
+    elif type(x) in (list, tuple) and len(x) == 3:
+        a, b, c = x
+        if not (type(a) in _PLAIN_REALS and type(b) in _PLAIN_REALS and type(c) in _PLAIN_REALS):
+            return None
+    else:
+        return None
+    try:
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+            return None
+    except OverflowError:  # an int too large for a float
+        return None
+    return float(a), float(b), float(c)
 
 
 def fk(q, params: RCMParams | None = None) -> np.ndarray:
@@ -37,7 +81,10 @@ def fk(q, params: RCMParams | None = None) -> np.ndarray:
     >>> fk([0.0, -np.pi / 2, 0.2]).round(6)[:3, 3]
     array([-0. , -0. ,  0.1])
     """
-    params = default(params, RCMParams, "params", "fk")
+    params = _params(params, "fk")
+    one = _one_vector(q)
+    if one is not None:
+        return np.array(_generated.fk_one(*one, params.l1)).reshape(4, 4)
     return _generated.fk(*_joints(q, "fk"), params.l1)
 
 
@@ -47,7 +94,10 @@ def tip_position(q, params: RCMParams | None = None) -> np.ndarray:
     >>> tip_position([np.pi / 2, -np.pi / 3, 0.2]).round(4)
     array([-0.    , -0.1   ,  0.1268])
     """
-    params = default(params, RCMParams, "params", "tip_position")
+    params = _params(params, "tip_position")
+    one = _one_vector(q)
+    if one is not None:
+        return np.array(_generated.tip_one(*one, params.l1))
     return _generated.tip(*_joints(q, "tip_position"), params.l1)
 
 
@@ -59,7 +109,10 @@ def jacobian(q, params: RCMParams | None = None) -> np.ndarray:
     >>> bool(np.isclose(np.linalg.det(jacobian([0.3, -0.5, 0.2])), 0.2**2 * np.cos(-0.5)))
     True
     """
-    params = default(params, RCMParams, "params", "jacobian")
+    _params(params, "jacobian")
+    one = _one_vector(q)
+    if one is not None:
+        return np.array(_generated.jacobian_one(*one)).reshape(3, 3)
     return _generated.jacobian(*_joints(q, "jacobian"))
 
 
@@ -74,7 +127,10 @@ def camera_pose(q, params: RCMParams | None = None) -> np.ndarray:
     ...             - p.b * fk(p.home, p)[:3, 1])
     True
     """
-    params = default(params, RCMParams, "params", "camera_pose")
+    params = _params(params, "camera_pose")
+    one = _one_vector(q)
+    if one is not None:
+        return np.array(_generated.camera_pose_one(*one, params.l1, params.a, params.b)).reshape(4, 4)
     return _generated.camera_pose(*_joints(q, "camera_pose"), params.l1, params.a, params.b)
 
 
@@ -123,7 +179,10 @@ def ik(p, params: RCMParams | None = None, q_ref=None) -> np.ndarray:
     rcm_edu.errors.UnreachableError: target (0.000, 0.000, 0.800) m is 0.500 m from the remote centre; \
 the needle reaches 0.050 to 0.450 m (0.050 m too far)
     """
-    params = default(params, RCMParams, "params", "ik")
+    params = _params(params, "ik")
+    q = _ik_one(p, params, q_ref)
+    if q is not None:
+        return q
     p = as_vectors(p, "p", where="ik")
     with np.errstate(over="ignore", invalid="ignore"):  # a target ~1e155 m away: d = inf, unreachable below
         q = _generated.ik(p[..., 0], p[..., 1], p[..., 2], params.l1)
@@ -149,6 +208,32 @@ the needle reaches 0.050 to 0.450 m (0.050 m too far)
     _check_reachable(p, theta1, theta2, d, params)
     limits = params.limits
     return np.clip(np.stack([theta1, theta2, d], axis=-1), limits[:, 0], limits[:, 1])
+
+
+def _ik_one(p, params: RCMParams, q_ref) -> np.ndarray | None:
+    """``ik`` of one plain point on the fast path, or None where the array path must decide.
+
+    Taken only where the array path has nothing to choose and nothing to report: the point is off
+    the vertical, every joint is strictly inside its limits, and ``theta1`` is the only one of its
+    turns ``theta1 + 2 pi k`` within the limits (so ``q_ref``, checked, does not change the answer).
+    """
+    one = _one_vector(p)
+    if one is None or (q_ref is not None and _one_vector(q_ref) is None):
+        return None
+    x, y, z = one
+    try:
+        theta1, theta2, d = _generated.ik_one(x, y, z, params.l1)
+    except OverflowError:  # a target ~1e155 m away: the array path reports it unreachable
+        return None
+    (low1, high1), (low2, high2), (low_d, high_d) = params.theta1_limits, params.theta2_limits, params.d_limits
+    if not (math.hypot(x, y) >= SINGULAR_RADIUS and low1 < theta1 < high1 and low2 < theta2 < high2
+            and low_d < d < high_d):
+        return None
+    k_low = math.ceil((low1 - LIMIT_TOLERANCE - theta1) / (2 * math.pi))
+    k_high = math.floor((high1 + LIMIT_TOLERANCE - theta1) / (2 * math.pi))
+    if k_low != k_high:
+        return None
+    return np.array([theta1 + 2 * math.pi * k_low, theta2, d])  # + 0.0 as on the array path: no -0.0
 
 
 def _nearest_turn(theta1: np.ndarray, ref: np.ndarray, limits: tuple[float, float]) -> np.ndarray:

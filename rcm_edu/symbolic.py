@@ -194,8 +194,11 @@ _HEADER = '''"""Numeric kinematics generated from ``rcm_edu.symbolic``: do not e
 
 Regenerate with ``python -m rcm_edu.symbolic``; ``tests/test_symbolic.py`` proves this file
 matches the sympy model. Every function broadcasts over the leading axes of its arguments
-and returns an array of shape ``(..., *shape)``. Units: m and rad.
+and returns an array of shape ``(..., *shape)``; its ``*_one`` twin takes Python floats (one
+pose or point) and returns the same entries as a flat tuple, row by row. Units: m and rad.
 """
+
+import math
 
 import numpy
 
@@ -209,19 +212,25 @@ def _assemble(entries, shape, *args):
 
 
 def _function_source(name: str, args: tuple[sp.Symbol, ...], matrix: sp.Matrix, doc: str) -> str:
-    """Python source of a numpy function that evaluates ``matrix`` (common subexpressions shared)."""
+    """Python source of two functions that evaluate ``matrix`` (common subexpressions shared): ``name``
+    in numpy, broadcasting over arrays, and ``name_one`` in :mod:`math` on floats, returning a flat tuple."""
     from sympy.printing.numpy import NumPyPrinter
+    from sympy.printing.pycode import PythonCodePrinter
 
-    printer = NumPyPrinter({"fully_qualified_modules": True})
-    entries = list(matrix)
-    replacements, reduced = sp.cse(entries, symbols=sp.numbered_symbols("_t"))
+    replacements, reduced = sp.cse(list(matrix), symbols=sp.numbered_symbols("_t"))
     arg_names = ", ".join(str(s) for s in args)
-    lines = ["", "", f"def {name}({arg_names}):", f'    """{doc}"""']
-    lines += [f"    {sym} = {printer.doprint(expr)}" for sym, expr in replacements]
-    body = ", ".join(printer.doprint(e) for e in reduced)
     shape = (matrix.shape[0],) if matrix.shape[1] == 1 else matrix.shape
-    lines.append(f"    return _assemble([{body}], {shape!r}, {arg_names})")
-    return "\n".join(lines) + "\n"
+    sources = []
+    for suffix, printer, doc_tail in (
+        ("", NumPyPrinter({"fully_qualified_modules": True}), ""),
+        ("_one", PythonCodePrinter({"fully_qualified_modules": True}), " One pose, floats: a flat tuple."),
+    ):
+        lines = ["", "", f"def {name}{suffix}({arg_names}):", f'    """{doc}{doc_tail}"""']
+        lines += [f"    {sym} = {printer.doprint(expr)}" for sym, expr in replacements]
+        body = ", ".join(repr(float(e)) if suffix and e.is_Number else printer.doprint(e) for e in reduced)
+        lines.append(f"    return ({body},)" if suffix else f"    return _assemble([{body}], {shape!r}, {arg_names})")
+        sources.append("\n".join(lines) + "\n")
+    return "".join(sources)
 
 
 def generated_source() -> str:

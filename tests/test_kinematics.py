@@ -218,3 +218,71 @@ def test_q_ref_with_more_leading_axes_than_p_is_an_input_error():
 def test_axis_distance_rejects_a_bad_pose(T, match):
     with pytest.raises(InputError, match=match):
         axis_distance_to_remote_centre(T)
+
+
+# -- one pose or point: the generated *_one functions on floats must give what the array path gives --------
+
+
+def _one_point_cases(rng, n):
+    """Random joint poses inside the default limits and the tip points they reach, as plain lists."""
+    limits = RCMParams().limits
+    q = rng.uniform(limits[:, 0], limits[:, 1], size=(n, 3))
+    return q, tip_position(q)
+
+
+def test_one_pose_functions_equal_the_array_path():
+    """fk, tip_position, jacobian and camera_pose of one pose (list, tuple, array) equal the (1, 3) batch's row,
+    to the last bits math's and numpy's sin and cos may differ by."""
+    rng = np.random.default_rng(3)
+    q, _ = _one_point_cases(rng, 200)
+    for f in (fk, tip_position, jacobian, camera_pose):
+        batch = f(q)
+        for i, row in enumerate(q):
+            for form in (row.tolist(), tuple(row.tolist()), row):
+                one = f(form)
+                assert one.shape == batch[i].shape and one.dtype == np.float64
+                np.testing.assert_allclose(one, batch[i], rtol=0, atol=4e-16, err_msg=f.__name__)
+
+
+def test_one_point_ik_takes_the_fast_path_and_equals_the_array_path():
+    """ik of one point equals the batch of one, with and without q_ref; the fast path is taken for
+    points strictly inside the limits, so the comparison is not vacuous."""
+    from rcm_edu import kinematics
+
+    rng = np.random.default_rng(4)
+    params = RCMParams()
+    _, points = _one_point_cases(rng, 300)
+    q_ref = np.asarray(params.home)
+    fast = 0
+    for p in points:
+        fast += kinematics._ik_one(p.tolist(), params, None) is not None
+        np.testing.assert_allclose(ik(p.tolist()), ik(p[None])[0], rtol=0, atol=4e-16)
+        np.testing.assert_allclose(ik(p, q_ref=q_ref.tolist()), ik(p[None], q_ref=q_ref)[0], rtol=0, atol=4e-16)
+    assert fast >= 290  # all but points within rounding of a limit
+
+
+@pytest.mark.parametrize("p, q_ref", [
+    ([0.0, 0.0, 0.1], None),  # straight below the remote centre: theta1 free, from q_ref
+    ([0.0, 0.0, 0.1], [2.0, -1.2, 0.2]),
+    ([-0.1, -0.0, 0.1268], None),  # theta1 = atan2(+0.0, 0.1) or -0.0: the array path returns +0.0
+    ([-0.1, 0.0, 0.1268], [0.0, -1.0, 0.2]),
+    ([0.1, 1e-18, 0.2], None),  # theta1 within rounding of pi: on the limit
+])
+def test_one_point_ik_edge_cases_equal_the_array_path(p, q_ref):
+    batch = ik(np.array([p]), q_ref=None if q_ref is None else np.array([q_ref]))[0]
+    one = ik(p, q_ref=q_ref)
+    np.testing.assert_array_equal(one, batch)
+    assert np.signbit(one).tolist() == np.signbit(batch).tolist()
+
+
+@pytest.mark.parametrize("bad", [[True, 0.0, 0.1], [0.0, 0.0, float("nan")], [0.0, 0.0, 10**400], (1.0, 2.0),
+                                 np.array([0.0, 0.0, 0.1], dtype=np.float32)])
+def test_one_point_forms_the_fast_path_does_not_read_go_through_the_checks(bad):
+    """A bool, NaN, an int too large, a wrong length: the same error as before; float32 is read, not refused."""
+    if isinstance(bad, np.ndarray):
+        np.testing.assert_allclose(tip_position(bad), tip_position(bad.astype(float)))
+        return
+    with pytest.raises(InputError):
+        tip_position(bad)
+    with pytest.raises(InputError):
+        ik(bad)
