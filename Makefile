@@ -12,7 +12,7 @@ PORT ?= 8888
 AS_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root)
 LAB := $(BIN)/jupyter lab --ip=127.0.0.1 --port=$(PORT) --ServerApp.root_dir=. $(AS_ROOT)
 
-.PHONY: install lab lab-student test test-slow test-numerics bench app demo generate student clean
+.PHONY: install lab lab-student test test-slow test-numerics bench bench-readme app demo generate student clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(v != "3.11" and \
@@ -51,6 +51,10 @@ test-numerics: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
+
+# The same, also writing the tracked benchmarks/results.md and the README's table.
+bench-readme: $(STAMP)
+	$(BIN)/python -m benchmarks --readme
 
 # The click-to-target app alone in the browser: Voila in a Jupyter server on 127.0.0.1:$(APP_PORT) with a token
 # (it prints the URL to open; add &resolution=640x360 for a lighter camera). At most 6 pages at once; a kernel no

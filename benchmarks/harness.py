@@ -15,7 +15,8 @@ class Row:
 
     ``kind`` is "timing" (``median`` seconds per unit, ``ratio`` to ``baseline``), "memory" (``median``: the amount) or
     "accuracy" (``median``, ``p95``, ``max`` of an error in ``unit``) or "rate" (``median``
-    per second, ``ratio`` to ``baseline``).
+    per second, ``ratio`` to ``baseline``). ``p5`` and ``p95`` of a timing or a rate are the spread of its
+    repeats (the run-to-run noise of a shared machine), in ``unit``.
     """
 
     group: str
@@ -28,6 +29,7 @@ class Row:
     p95: float = float("nan")
     max: float = float("nan")
     note: str = ""
+    p5: float = float("nan")
 
 
 def _per_call(fn: Callable[[], object], number: int) -> float:
@@ -54,7 +56,8 @@ def timing_row(group, name, fn, baseline_name, baseline_fn, unit_scale=1.0, unit
         times.append(_per_call(fn, number))
         base.append(_per_call(baseline_fn, number))
     t, t0 = float(np.median(times)), float(np.median(base))
-    return Row(group, name, "timing", t * unit_scale, unit, baseline_name, t / t0, note=note)
+    p5, p95 = (float(v) * unit_scale for v in np.percentile(times, [5, 95]))
+    return Row(group, name, "timing", t * unit_scale, unit, baseline_name, t / t0, p5=p5, p95=p95, note=note)
 
 
 def accuracy_row(group, name, errors, unit_scale=1e3, unit="mm", note=""):
@@ -73,12 +76,12 @@ def _fmt(v: float) -> str:
 def markdown_table(rows: list[Row]) -> str:
     """The rows as a markdown table."""
     lines = [
-        "| group | measurement | median | unit | baseline (same run) | ratio | p95 | max | note |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| group | measurement | median | unit | baseline (same run) | ratio | p5 | p95 | max | note |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r.group} | {r.name} | {_fmt(r.median)} | {r.unit} | {r.baseline} | {_fmt(r.ratio)} | "
-            f"{_fmt(r.p95)} | {_fmt(r.max)} | {r.note} |"
+            f"{_fmt(r.p5)} | {_fmt(r.p95)} | {_fmt(r.max)} | {r.note} |"
         )
     return "\n".join(lines)

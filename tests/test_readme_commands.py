@@ -28,10 +28,11 @@ pytestmark = pytest.mark.slow  # servers and whole commands: `make test-slow`
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-#: Commands run elsewhere: the test targets are what CI runs; `make bench` takes minutes and writes the README's
-#: table (run by hand before a release); `make generate` rewrites rcm_edu/_generated.py, which
-#: tests/test_symbolic.py checks is exactly what the sympy model prints.
-RUN_ELSEWHERE = {"make test", "make test-slow", "make test-numerics", "make bench", "make generate"}
+#: Commands run elsewhere: the test targets are what CI runs; `make bench` and `make bench-readme` take minutes (the
+#: second writes the README's table: run by hand before a release); `make generate` rewrites rcm_edu/_generated.py,
+#: which tests/test_symbolic.py checks is exactly what the sympy model prints.
+RUN_ELSEWHERE = {"make test", "make test-slow", "make test-numerics", "make bench", "make bench-readme",
+                 "make generate"}
 SERVER_START_S = 90
 
 
