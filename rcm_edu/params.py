@@ -178,3 +178,79 @@ class CameraSpec:
         """Vertical field of view in degrees, for the same focal length in pixels."""
         half_x = math.radians(self.fov_x_deg) / 2
         return math.degrees(2 * math.atan(math.tan(half_x) * self.height / self.width))
+
+
+# --- the motors behind joints A, B and C (rcm_edu.control.actuators derives the joint limits) -----------------
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A brushed DC (gear)motor, optionally driving a lead screw, as one joint's actuator.
+
+    The linear torque-speed line of a DC motor, ``omega = omega_0 (1 - T / T_stall)``, gives the
+    speed still available at the torque limit; that is the joint's velocity limit here.
+
+    Attributes
+    ----------
+    name : str
+        What it is, as a catalogue would name it.
+    stall_torque : float
+        Stall torque at the output shaft (after any gearbox), N m.
+    no_load_speed : float
+        No-load speed at the output shaft, rad/s.
+    torque_limit : float
+        The torque we allow at the output shaft, N m (a gearbox or thermal rating).
+    lead : float or None
+        Lead of the screw, m per revolution, for a linear actuator; ``None`` for a rotary joint.
+    screw_efficiency : float
+        Efficiency of the screw (torque to force), 0..1.
+    source : str
+        Where the numbers come from.
+
+    >>> round(MOTOR_C.effort_limit, 2), round(MOTOR_C.velocity_limit, 3)   # N, m/s
+    (9.63, 0.667)
+    """
+
+    name: str
+    stall_torque: float
+    no_load_speed: float
+    torque_limit: float
+    lead: float | None = None
+    screw_efficiency: float = 1.0
+    source: str = ""
+
+    @property
+    def _per_radian(self) -> float:
+        """Joint travel per radian of the output shaft: 1 (rad/rad) or lead / 2 pi (m/rad)."""
+        return 1.0 if self.lead is None else self.lead / (2 * math.pi)
+
+    @property
+    def effort_limit(self) -> float:
+        """Largest joint effort: N m for a rotary joint, N (``2 pi eta T / lead``) for the screw."""
+        return self.torque_limit * (1.0 if self.lead is None else self.screw_efficiency) / self._per_radian
+
+    @property
+    def velocity_limit(self) -> float:
+        """Joint speed available at the torque limit, rad/s or m/s, from the torque-speed line."""
+        return self.no_load_speed * (1.0 - self.torque_limit / self.stall_torque) * self._per_radian
+
+
+_RPM = 2 * math.pi / 60
+_KG_CM = 9.80665e-2  # N m per kg cm
+_POLOLU_37D = (
+    "Pololu 37D metal gearmotors, 12 V (datasheet performance summary and product page "
+    "pololu.com/product/1442: no-load speed, extrapolated stall torque; continuous loads "
+    "recommended under 10 kg cm)"
+)
+
+#: Motor A (yaw): a 50:1 37 mm brushed gearmotor, 200 rpm, 21 kg cm stall, 10 kg cm allowed.
+MOTOR_A = Motor("37D 12 V brushed DC gearmotor, 50:1", 21 * _KG_CM, 200 * _RPM, 10 * _KG_CM, source=_POLOLU_37D)
+#: Motor B (pitch through the parallelogram): the same gearmotor as A.
+MOTOR_B = Motor("37D 12 V brushed DC gearmotor, 50:1", 21 * _KG_CM, 200 * _RPM, 10 * _KG_CM, source=_POLOLU_37D)
+#: Motor C (insertion): the same motor without gearbox (10,000 rpm, 0.5 kg cm stall) on an
+#: 8 mm-lead screw (the 4-start T8 screw of 3-D printers), half the stall torque allowed,
+#: screw efficiency 0.5 (acme-type screws: 0.2 to 0.7).
+MOTOR_C = Motor("37D 12 V brushed DC motor (no gearbox) on an 8 mm-lead screw", 0.5 * _KG_CM, 10_000 * _RPM,
+                0.25 * _KG_CM, lead=0.008, screw_efficiency=0.5, source=_POLOLU_37D)
+#: The three joint actuators, in joint order (theta1, theta2, d).
+MOTORS = (MOTOR_A, MOTOR_B, MOTOR_C)

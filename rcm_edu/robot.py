@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import math
 
-from .control import MOTORS
-from .params import JOINT_NAMES, RCMParams
+from .params import JOINT_NAMES, MOTORS, RCMParams
 from .validation import default
 
 #: Link names in chain order; PyBullet's link index of each is its position minus one (base = -1).
@@ -34,7 +33,7 @@ NEEDLE_RADIUS = 0.001
 #: How far the needle still reaches behind the remote centre at full insertion (m).
 NEEDLE_BEHIND_CENTRE = 0.05
 #: Actuator limits for the physics engine: (effort in N.m or N, speed in rad/s or m/s) per joint,
-#: from the motors of :data:`rcm_edu.control.MOTORS` (their source is stated there).
+#: from the motors of :data:`rcm_edu.params.MOTORS` (their source is stated there).
 ACTUATOR_LIMITS = {name: (m.effort_limit, m.velocity_limit) for name, m in zip(JOINT_NAMES, MOTORS, strict=True)}
 #: Link masses, kg.
 MASSES = {"base": 1.0, "yaw_link": 0.4, "pitch_link": 0.2, "needle": 0.01, "tip": 0.001, "camera": 0.02}

@@ -454,14 +454,17 @@ class RCMSim:
                   effort_limits=None, chunk: int = 50):
         """Follow ``trajectory`` from the current state under ``controller`` for its duration plus ``hold`` (s).
 
-        One controller update per physics step of ``time_step`` (s, simulated time; PyBullet's
-        previous step is restored afterwards). Torque controllers (:class:`~rcm_edu.control.PDGravity`,
-        :class:`~rcm_edu.control.ComputedTorque`) run in TORQUE_CONTROL with the default velocity
-        motors switched off (VELOCITY_CONTROL with force 0), their efforts saturated to
-        ``effort_limits`` (default :func:`rcm_edu.control.effort_limits`); the integral of the
-        error stops while an effort saturates (anti-windup).
-        :class:`~rcm_edu.control.BuiltinPosition` runs PyBullet's POSITION_CONTROL with those limits
-        as its maximum forces. Afterwards the joints hold the final pose with POSITION_CONTROL.
+        ``controller`` is any :class:`~rcm_edu.control.Controller`: its ``reset()`` runs once, then its
+        ``command(step)`` once per physics step of ``time_step`` (s, simulated time; PyBullet's previous step
+        is restored afterwards), given a :class:`~rcm_edu.control.ControlStep` (the joints read now, the
+        trajectory's reference, :attr:`model` and the effort limits). A
+        :class:`~rcm_edu.control.JointEfforts` command is clipped to ``effort_limits`` (default
+        :func:`rcm_edu.control.effort_limits`) and applied in TORQUE_CONTROL, with PyBullet's motors
+        switched off (VELOCITY_CONTROL with force 0); a :class:`~rcm_edu.control.PositionTarget`
+        runs PyBullet's POSITION_CONTROL with those limits as its maximum forces. Afterwards the joints hold
+        the final pose with POSITION_CONTROL. :class:`~rcm_edu.control.PDGravity` and
+        :class:`~rcm_edu.control.ComputedTorque` command efforts (their integral of the error stops while an
+        effort saturates), :class:`~rcm_edu.control.BuiltinPosition` a position target.
 
         Every command sent is stepped: the log's last state gets none (PyBullet would add a torque
         sent after the last step to the next motion's first step), and its ``tau`` row repeats the
@@ -483,9 +486,7 @@ class RCMSim:
         """The arguments of :meth:`run_steps` checked, for :meth:`_run_steps`: errors name ``where``."""
         self.client  # noqa: B018 -- a closed sim raises SimClosedError when called, not at the first step
         chunk = integer(chunk, "chunk", where, low=1, unit="physics steps")
-        if getattr(controller, "mode", None) not in ("torque", "position"):
-            raise InputTypeError(f"{where}: controller must be a rcm_edu.control controller, got "
-                                 f"{type(controller).__name__}")
+        control.check_controller(controller, "controller", where)
         if not callable(trajectory) or not hasattr(trajectory, "duration"):
             raise InputTypeError(f"{where}: trajectory must be a rcm_edu.control trajectory, got "
                                  f"{type(trajectory).__name__}")
@@ -497,23 +498,22 @@ class RCMSim:
         if limits.shape != (3,) or (limits <= 0).any():
             raise InputError(f"{where}: effort_limits must be 3 values > 0, got {limits}")
         dt = real(time_step, "time_step", where, low=1e-4, high=0.01, unit="s")
-        return trajectory, controller, hold, dt, limits, chunk
+        return trajectory, controller, hold, dt, limits, chunk, where
 
-    def _run_steps(self, trajectory, controller, hold: float, dt: float, limits: np.ndarray, chunk: int):
-        """The generator of :meth:`run_steps`, on checked arguments (``dt`` is the time step, s)."""
+    def _run_steps(self, trajectory, controller, hold: float, dt: float, limits: np.ndarray, chunk: int, where: str):
+        """The generator of :meth:`run_steps`, on checked arguments (``dt`` is the time step, s); errors name
+        ``where``."""
         cid, body, joints = self.client, self.robot_id, list(self.joint_indices)
         n = int(math.ceil((trajectory.duration + hold) / dt - 1e-9))
         t = dt * np.arange(n + 1)
         q_ref, qd_ref, qdd_ref = trajectory(t)
         log = {k: np.empty((n + 1, 3)) for k in ("q", "qd", "tau", "tip")}
+        model = self.model
         previous_step = pybullet.getPhysicsEngineParameters(physicsClientId=cid)["fixedTimeStep"]
         pybullet.setPhysicsEngineParameter(fixedTimeStep=dt, physicsClientId=cid)
-        torque_mode = controller.mode == "torque"
-        if torque_mode:
-            pybullet.setJointMotorControlArray(body, joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * 3,
-                                               physicsClientId=cid)
-        e_int = np.zeros(3)
+        motors_on = True  # PyBullet's motors (the hold's servo): TORQUE_CONTROL adds to them unless switched off
         try:
+            controller.reset()
             for k in range(n + 1):
                 states = pybullet.getJointStates(body, joints, physicsClientId=cid)
                 q = np.array([s[0] for s in states])
@@ -526,20 +526,29 @@ class RCMSim:
                 if k == n:  # no step follows the last state, so no command: PyBullet would apply it later
                     log["tau"][k] = log["tau"][k - 1] if k else 0.0
                     break
-                if torque_mode:
-                    wanted = controller.effort(q, qd, q_ref[k], qd_ref[k], qdd_ref[k], self.model, e_int)
-                    tau = np.clip(wanted, -limits, limits)
-                    e_int = e_int + np.where(tau == wanted, q_ref[k] - q, 0.0) * dt
+                command = controller.command(
+                    control.ControlStep(float(t[k]), dt, q, qd, q_ref[k], qd_ref[k], qdd_ref[k], model, limits))
+                if isinstance(command, control.JointEfforts):
+                    if motors_on:  # off: VELOCITY_CONTROL with force 0
+                        pybullet.setJointMotorControlArray(body, joints, pybullet.VELOCITY_CONTROL,
+                                                           forces=[0.0] * 3, physicsClientId=cid)
+                        motors_on = False
+                    tau = np.clip(command.tau, -limits, limits)
                     pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL,
                                                        forces=tau.tolist(), physicsClientId=cid)
-                else:
+                elif isinstance(command, control.PositionTarget):
+                    motors_on = True
                     pybullet.setJointMotorControlArray(
-                        body, joints, pybullet.POSITION_CONTROL, targetPositions=q_ref[k].tolist(),
-                        targetVelocities=qd_ref[k].tolist(), forces=limits.tolist(),
-                        positionGains=[controller.position_gain] * 3, velocityGains=[controller.velocity_gain] * 3,
+                        body, joints, pybullet.POSITION_CONTROL, targetPositions=command.q.tolist(),
+                        targetVelocities=command.qd.tolist(), forces=limits.tolist(),
+                        positionGains=[command.position_gain] * 3, velocityGains=[command.velocity_gain] * 3,
                         physicsClientId=cid,
                     )
                     tau = None
+                else:
+                    raise InputTypeError(f"{where}: {controller.name}'s command(step) returned "
+                                         f"{type(command).__name__}, not a rcm_edu.control.JointEfforts or "
+                                         "PositionTarget")
                 pybullet.stepSimulation(physicsClientId=cid)
                 if tau is None:  # the effort the position motors applied over that step
                     states = pybullet.getJointStates(body, joints, physicsClientId=cid)

@@ -385,6 +385,7 @@ def test_the_default_controller_meets_the_specification(sim, q0, p1):
     result = sim.move_tip_to(p1, hold=0.6)
     check = c.SPEC.check(result.response, p1, params=P)
     assert result.ok, result.message
+    assert check.ok and check.message == "meets the specification", check.message
     assert check.settling_time <= c.SPEC.settling_time
     assert check.overshoot <= c.SPEC.overshoot
     assert check.peak_effort_ratio < 1.0
@@ -447,11 +448,9 @@ def test_computed_torque_tracks_better_than_pd(sim):
     q0, p1 = spec_moves(1, seed=3)[0]
     q1 = ik(p1, P, q_ref=q0)
     traj = c.quintic(q0, q1, None, c.velocity_limits(), sim.acceleration_limits())
-    inertia = np.array([np.diag(sim.model.mass_matrix(q)) for q in traj(np.linspace(0, traj.duration, 20))[0]])
-    gains = dict(spec=c.SPEC, trajectory_time=c.MOVE_TIME_BUDGET)
     errors = {}
-    for ctrl in (c.PDGravity(*c.spec_gains(inertia=inertia.max(axis=0), **gains)),
-                 c.ComputedTorque(*c.spec_gains(inertia=np.ones(3), **gains))):
+    for ctrl in (c.PDGravity(*c.gains_for_move(traj, sim.model)),
+                 c.ComputedTorque(*c.spec_gains(c.SPEC, np.ones(3), c.MOVE_TIME_BUDGET))):
         sim.reset(q0)
         r = sim.run(traj, ctrl, hold=0.0)
         errors[ctrl.name] = np.abs(r.q - r.q_ref).max()
@@ -532,3 +531,166 @@ def test_the_two_torque_controllers_check_their_gains_alike():
         ctrl = cls(kp=[1.0, 2.0, 3.0], kd=2.0)
         np.testing.assert_array_equal(ctrl.kd, [2.0, 2.0, 2.0])
         np.testing.assert_array_equal(ctrl.ki, [0.0, 0.0, 0.0])
+
+
+# ---------------------------------------------------------------- gains for a move
+
+
+class RampModel:
+    """A toy mass matrix: M_11 rises from 1 to 2 half way along theta1's move from 0 to 1 rad and falls back."""
+
+    def mass_matrix(self, q):
+        return np.diag([1.0 + 4.0 * q[0] * (1.0 - q[0]), 2.0, 3.0])
+
+
+@pytest.mark.parametrize(("samples", "largest"), [(2, 1.0), (21, 2.0)])
+def test_gains_for_move_use_the_largest_inertia_at_the_sampled_poses(samples, largest):
+    """A quintic passes half way at T/2 (its symmetry), which 21 samples hit and 2 (the ends) do not; the
+    gains are those of a joint with that inertia: Kp = m wn^2, Kd = 2 zeta wn m (wn from the specification)."""
+    traj = c.quintic([0.0, -1.0, 0.2], [1.0, -1.0, 0.2], duration=0.4)
+    kp, kd, ki = c.gains_for_move(traj, RampModel(), samples=samples)
+    wn = c.natural_frequency_for_settling(c.SPEC.settling_time - c.MOVE_TIME_BUDGET, 1.0,
+                                          c.SPEC.tolerance / c.SPEC.move)
+    m = np.array([largest, 2.0, 3.0])
+    np.testing.assert_allclose(kp, m * wn**2, rtol=1e-12)
+    np.testing.assert_allclose(kd, 2 * wn * m, rtol=1e-12)
+    np.testing.assert_array_equal(ki, 0.0)
+    with pytest.raises(InputError, match="model must have a mass_matrix"):
+        c.gains_for_move(traj, object())
+
+
+def test_gains_for_move_on_the_robot_give_the_insertion_joint_its_sliding_mass(sim):
+    """On the robot the insertion joint's inertia is the mass that slides (needle, tip, camera) at every pose."""
+    traj = c.quintic([0.3, -1.2, 0.15], [-0.2, -0.8, 0.22], duration=0.5)
+    moving = MASSES["needle"] + MASSES["tip"] + MASSES["camera"]
+    kp, kd, _ = c.gains_for_move(traj, sim.model)
+    kp_unit, kd_unit, _ = c.spec_gains(c.SPEC, 1.0, c.MOVE_TIME_BUDGET)
+    assert kp[2] == pytest.approx(moving * kp_unit, rel=1e-9)
+    assert kd[2] == pytest.approx(moving * kd_unit, rel=1e-9)
+
+
+# ---------------------------------------------------------------- the Controller protocol
+
+
+def a_step(q, q_ref, limits, dt=1e-3):
+    zero = np.zeros(3)
+    return c.ControlStep(0.0, dt, np.asarray(q, float), zero, np.asarray(q_ref, float), zero, zero, DiagonalModel(),
+                         np.asarray(limits, float))
+
+
+@pytest.mark.parametrize("cls", [c.PDGravity, c.ComputedTorque])
+def test_the_torque_controllers_integrate_the_error_only_where_the_effort_did_not_saturate(cls):
+    ctrl = cls(kp=[1.0, 1.0, 1.0], kd=0.0, ki=1.0)
+    limits = [1e-6, 100.0, 100.0]  # joint 1 saturates at once, the others never
+    first = ctrl.command(a_step([0.0, 0.0, 0.0], [0.1, 0.2, 0.3], limits))
+    assert first.tau[0] == 1e-6  # clipped to the limit
+    np.testing.assert_allclose(ctrl.integral, [0.0, 0.2e-3, 0.3e-3], rtol=1e-12)  # error x dt, joint 1 frozen
+    ctrl.command(a_step([0.0, 0.0, 0.0], [0.1, 0.2, 0.3], limits))
+    np.testing.assert_allclose(ctrl.integral, [0.0, 0.4e-3, 0.6e-3], rtol=1e-12)
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.integral, 0.0)
+
+
+class PIOnInsertion:
+    """A controller written here, with state of its own: PD + gravity on every joint (the model's g(q)) and
+    an integral of the insertion error that it keeps and resets itself."""
+
+    name = "PI on d (a test's own controller)"
+
+    def __init__(self, kp, kd, ki_d):
+        self.kp, self.kd, self.ki_d = np.asarray(kp), np.asarray(kd), ki_d
+        self.integral_d, self.resets = 0.0, 0
+
+    def reset(self):
+        self.integral_d = 0.0
+        self.resets += 1
+
+    def command(self, step):
+        error = step.q_ref - step.q
+        self.integral_d += error[2] * step.dt
+        tau = self.kp * error + self.kd * (step.qd_ref - step.qd) + step.model.inverse_dynamics(step.q, [0, 0, 0],
+                                                                                                [0, 0, 0])
+        tau[2] += self.ki_d * self.integral_d
+        return c.JointEfforts(tau)
+
+
+def test_a_stateful_controller_written_outside_the_package_runs_through_the_sim(sim):
+    """No edit of run_steps: the test's PI reaches the target against a payload the model does not know of.
+
+    Oracles: PyBullet's joint state at the end, and the closed-form steady-state error of the same law
+    without its integral: the payload's weight along the needle, ``dm g sin(theta2)``, over ``Kp_d``."""
+    q_start = np.array([0.3, -0.9, 0.2])
+    q_target = q_start + [0.0, 0.0, 0.05]
+    traj = c.quintic(q_start, q_target, duration=0.3)
+    kp, kd, ki = c.pid_gains(sim.model.mass_matrix(q_start).diagonal(), 30.0, 1.0, 10.0)
+    payload = 0.02
+    final = {}
+    sim.set_payload(payload)
+    try:
+        for ki_d in (0.0, ki[2]):
+            ctrl = PIOnInsertion(kp, kd, ki_d)
+            sim.reset(q_start)
+            response = sim.run(traj, ctrl, hold=1.5)
+            assert ctrl.resets == 1 and response.controller == ctrl.name
+            final[ki_d] = sim.q
+    finally:
+        sim.set_payload(0.0)
+    sag = payload * 9.81 * np.sin(final[0.0][1]) / kp[2]  # < 0: the weight pulls the needle in further
+    assert abs(sag) > 2e-3
+    assert q_target[2] - final[0.0][2] == pytest.approx(sag, rel=0.01)
+    assert abs(q_target[2] - final[ki[2]][2]) < 1e-7  # the integral removed it
+
+
+def test_run_calls_reset_before_every_motion_so_a_motion_does_not_inherit_the_last_ones_state(sim):
+    traj = c.quintic([0.3, -0.9, 0.2], [0.3, -0.9, 0.25], duration=0.2)
+    kp, kd, ki = c.pid_gains(sim.model.mass_matrix(traj.q0).diagonal(), 30.0, 1.0, 10.0)
+    ctrl = PIOnInsertion(kp, kd, ki[2])
+    logs = []
+    for _ in range(2):
+        sim.reset(traj.q0)
+        logs.append(sim.run(traj, ctrl, hold=0.1))
+    assert ctrl.resets == 2
+    for name in ("q", "qd", "tau"):  # the second started with the integral at zero again
+        np.testing.assert_array_equal(getattr(logs[1], name), getattr(logs[0], name))
+
+
+class Constant:
+    """A controller whose command is fixed: efforts far past the limits, or something that is no command."""
+
+    name = "constant"
+
+    def __init__(self, command):
+        self.fixed = command
+
+    def reset(self):
+        pass
+
+    def command(self, step):
+        return self.fixed
+
+
+def test_the_sim_clips_efforts_to_the_limits_and_refuses_what_is_not_a_command(sim):
+    traj = c.quintic(P.home, P.home, duration=0.02)
+    step = pybullet_step(sim)
+    sim.reset(P.home)
+    r = sim.run(traj, Constant(c.JointEfforts(-10 * c.effort_limits())), hold=0.0)
+    np.testing.assert_array_equal(r.tau, np.tile(-c.effort_limits(), (len(r.t), 1)))
+    sim.reset(P.home)
+    with pytest.raises(InputError, match=r"RCMSim.run: constant's command\(step\) returned tuple, not a rcm_edu"):
+        sim.run(traj, Constant((0.0, 0.0, 0.0)), hold=0.0)
+    assert pybullet_step(sim) == step  # restored
+    with pytest.raises(InputError, match="tau must be 3 finite values"):
+        c.JointEfforts([0.0, np.inf, 0.0])
+
+
+def test_spec_result_names_what_fails():
+    t = np.linspace(0.0, 1.0, 1001)
+    along = 1 - np.exp(-3 * t) * np.cos(12 * t)  # overshoots by about 0.45 and settles late
+    tip = np.outer(0.1 * along, [1.0, 0.0, 0.0]) + [-0.2, 0.0, 0.1]
+    q = np.tile(P.home, (len(t), 1))
+    r = c.Response(t, q, 0 * q, q, 0.5 * np.ones_like(q), tip, "test", np.ones(3))
+    result = c.SPEC.check(r, [-0.1, 0.0, 0.1], params=P)
+    assert not result.ok
+    assert result.message.startswith("fails the specification: settles in ")
+    assert f"overshoots by {100 * result.overshoot:.2f} %, more than 2 %" in result.message
+    assert "effort" not in result.message and "joint" not in result.message  # half the limits, at home
