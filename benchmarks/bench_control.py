@@ -22,11 +22,9 @@ def controllers(sim, q0, p1):
     """The four controllers, PD's gains on the largest effective inertia along this move."""
     q1 = ik(p1, P, q_ref=q0)
     traj = c.quintic(q0, q1, None, c.velocity_limits(), sim.acceleration_limits())
-    inertia = np.array([np.diag(sim.model.mass_matrix(q)) for q in traj(np.linspace(0, traj.duration, 20))[0]])
-    gains = dict(spec=c.SPEC, trajectory_time=c.MOVE_TIME_BUDGET)
     return [
-        c.PDGravity(*c.spec_gains(inertia=inertia.max(axis=0), **gains)),
-        c.ComputedTorque(*c.spec_gains(inertia=np.ones(3), **gains)),
+        c.PDGravity(*c.gains_for_move(traj, sim.model)),
+        c.ComputedTorque(*c.spec_gains(c.SPEC, np.ones(3), c.MOVE_TIME_BUDGET)),
         sim.default_controller(),
         c.BuiltinPosition(),
     ]

@@ -679,7 +679,7 @@ def test_the_sim_clips_efforts_to_the_limits_and_refuses_what_is_not_a_command(s
     with pytest.raises(InputError, match=r"RCMSim.run: constant's command\(step\) returned tuple, not a rcm_edu"):
         sim.run(traj, Constant((0.0, 0.0, 0.0)), hold=0.0)
     assert pybullet_step(sim) == step  # restored
-    with pytest.raises(InputError, match="tau must be 3 finite values"):
+    with pytest.raises(InputError, match=r"tau must be finite; tau\[1\] is inf"):
         c.JointEfforts([0.0, np.inf, 0.0])
 
 

@@ -333,6 +333,24 @@ CASES = [
     ("Viewer.cell(height)", "height", BAD_INT + [0], lambda w, x: w["viewer"].cell(height=x)),
     ("Viewer.cell(static)", "static", [1, "yes"], lambda w, x: w["viewer"].cell(static=x)),
     ("Viewer.save_html(path)", "path", [None, 1, True], lambda w, x: w["viewer"].save_html(x)),
+    # --- control: gains for a move, the Controller protocol and its commands
+    ("gains_for_move(trajectory)", "trajectory", BAD_OBJECT + [None],
+     lambda w, x: control.gains_for_move(x, w["sim"].model)),
+    ("gains_for_move(model)", "model", BAD_OBJECT + [None],
+     lambda w, x: control.gains_for_move(control.quintic(HOME, HOME, 0.1), x)),
+    ("gains_for_move(spec)", "spec", BAD_OBJECT + [None],
+     lambda w, x: control.gains_for_move(control.quintic(HOME, HOME, 0.1), w["sim"].model, x)),
+    ("gains_for_move(samples)", "samples", BAD_INT + [1, 10**6],
+     lambda w, x: control.gains_for_move(control.quintic(HOME, HOME, 0.1), w["sim"].model, samples=x)),
+    ("check_controller(controller)", "controller", BAD_OBJECT + [None, control.PDGravity],
+     lambda w, x: control.check_controller(x)),
+    ("JointEfforts(tau)", "tau", BAD_VECTOR, lambda w, x: control.JointEfforts(x)),
+    ("PositionTarget(q)", "q", BAD_VECTOR, lambda w, x: control.PositionTarget(x, HOME, 0.1, 1.0)),
+    ("PositionTarget(qd)", "qd", BAD_VECTOR, lambda w, x: control.PositionTarget(HOME, x, 0.1, 1.0)),
+    ("PositionTarget(position_gain)", "position_gain", BAD_REAL + [-1.0],
+     lambda w, x: control.PositionTarget(HOME, HOME, x, 1.0)),
+    ("PositionTarget(velocity_gain)", "velocity_gain", BAD_REAL + [-1.0],
+     lambda w, x: control.PositionTarget(HOME, HOME, 0.1, x)),
 ]
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.

@@ -21,7 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from ..errors import InputError, InputTypeError
-from ..validation import check_finite, describe, instance, integer, real, real_array
+from ..validation import as_vector, check_finite, describe, instance, integer, real, real_array
 from .specification import SPEC, Specification
 from .trajectories import Trajectory
 
@@ -244,13 +244,13 @@ class JointEfforts:
     >>> JointEfforts([0.1, 0.0, np.nan])
     Traceback (most recent call last):
     ...
-    rcm_edu.errors.InputError: JointEfforts: tau must be 3 finite values (N m, N m, N), got [0.1 0.  nan]
+    rcm_edu.errors.InputError: JointEfforts: tau must be finite; tau[2] is nan
     """
 
     tau: np.ndarray
 
     def __post_init__(self):
-        object.__setattr__(self, "tau", _three_finite(self.tau, "tau", "JointEfforts", "(N m, N m, N)"))
+        object.__setattr__(self, "tau", as_vector(self.tau, "tau", where="JointEfforts"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -268,17 +268,10 @@ class PositionTarget:
     velocity_gain: float
 
     def __post_init__(self):
-        object.__setattr__(self, "q", _three_finite(self.q, "q", "PositionTarget", "(rad, rad, m)"))
-        object.__setattr__(self, "qd", _three_finite(self.qd, "qd", "PositionTarget", "(rad/s, rad/s, m/s)"))
+        object.__setattr__(self, "q", as_vector(self.q, "q", where="PositionTarget"))
+        object.__setattr__(self, "qd", as_vector(self.qd, "qd", where="PositionTarget"))
         for name in ("position_gain", "velocity_gain"):
             object.__setattr__(self, name, real(getattr(self, name), name, "PositionTarget", low=0.0))
-
-
-def _three_finite(x, name: str, where: str, unit: str) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    if x.shape != (3,) or not np.isfinite(x).all():
-        raise InputError(f"{where}: {name} must be 3 finite values {unit}, got {x}")
-    return x
 
 
 class Controller(Protocol):
@@ -307,10 +300,13 @@ def check_controller(controller, name: str = "controller", where: str = ""):
     rcm_edu.errors.InputTypeError: RCMSim.run: controller must be a rcm_edu.control.Controller (a str name, \
 reset() and command(step)), got str 'pd': it has no name, reset, command
     """
+    at = f"{where}: " if where else ""
+    if isinstance(controller, type):
+        raise InputTypeError(f"{at}{name} must be a controller object, got the class {controller.__name__}: make one "
+                             f"with {controller.__name__}(...)")
     lacks = [] if isinstance(getattr(controller, "name", None), str) else ["name"]
     lacks += [m for m in ("reset", "command") if not callable(getattr(controller, m, None))]
     if lacks:
-        at = f"{where}: " if where else ""
         raise InputTypeError(f"{at}{name} must be a rcm_edu.control.Controller (a str name, reset() and "
                              f"command(step)), got {describe(controller)}: it has no {', '.join(lacks)}")
     return controller
