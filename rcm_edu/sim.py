@@ -533,7 +533,7 @@ class RCMSim:
                         pybullet.setJointMotorControlArray(body, joints, pybullet.VELOCITY_CONTROL,
                                                            forces=[0.0] * 3, physicsClientId=cid)
                         motors_on = False
-                    tau = np.clip(command.tau, -limits, limits)
+                    tau = np.minimum(np.maximum(command.tau, -limits), limits)  # np.clip, in a third of the time
                     pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL,
                                                        forces=tau.tolist(), physicsClientId=cid)
                 elif isinstance(command, control.PositionTarget):

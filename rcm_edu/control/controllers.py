@@ -250,7 +250,7 @@ class JointEfforts:
     tau: np.ndarray
 
     def __post_init__(self):
-        object.__setattr__(self, "tau", as_vector(self.tau, "tau", where="JointEfforts"))
+        object.__setattr__(self, "tau", _joint_vector(self.tau, "tau", "JointEfforts"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -268,10 +268,19 @@ class PositionTarget:
     velocity_gain: float
 
     def __post_init__(self):
-        object.__setattr__(self, "q", as_vector(self.q, "q", where="PositionTarget"))
-        object.__setattr__(self, "qd", as_vector(self.qd, "qd", where="PositionTarget"))
+        object.__setattr__(self, "q", _joint_vector(self.q, "q", "PositionTarget"))
+        object.__setattr__(self, "qd", _joint_vector(self.qd, "qd", "PositionTarget"))
         for name in ("position_gain", "velocity_gain"):
-            object.__setattr__(self, name, real(getattr(self, name), name, "PositionTarget", low=0.0))
+            gain = getattr(self, name)
+            if not (type(gain) is float and 0.0 <= gain < math.inf):  # the common case, checked fast: once a step
+                object.__setattr__(self, name, real(gain, name, "PositionTarget", low=0.0))
+
+
+def _joint_vector(x, name: str, where: str) -> np.ndarray:
+    """``x`` as 3 finite floats; a float array of shape (3,), what controllers return, is checked fast."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (3,) and all(map(math.isfinite, x.tolist())):
+        return x
+    return as_vector(x, name, where=where)
 
 
 class Controller(Protocol):
