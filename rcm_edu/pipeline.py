@@ -599,12 +599,11 @@ class ClickSession:
         wall0 = time.perf_counter()
         try:
             while True:
-                try:
-                    simulated = next(steps)
-                except StopIteration as stop:
-                    return self._end(stop.value)
+                done, value = _advance(steps)
+                if done:
+                    return self._end(value)
                 self.on_chunk(time.perf_counter)
-                delay = simulated / self.speed - (time.perf_counter() - wall0)
+                delay = value / self.speed - (time.perf_counter() - wall0)
                 if delay > 0:
                     time.sleep(delay)
         except Exception as exc:  # never a traceback in the page: the result says what broke
@@ -617,12 +616,11 @@ class ClickSession:
         wall0 = loop.time()
         try:
             while True:
-                try:
-                    simulated = next(steps)
-                except StopIteration as stop:
-                    return self._end(stop.value)
+                done, value = _advance(steps)
+                if done:
+                    return self._end(value)
                 self.on_chunk(loop.time)
-                await asyncio.sleep(max(simulated / self.speed - (loop.time() - wall0), 0.0))
+                await asyncio.sleep(max(value / self.speed - (loop.time() - wall0), 0.0))
         except asyncio.CancelledError:
             steps.close()
             if not self.sim.closed:  # closed: stop() has already ended the motion
@@ -673,6 +671,15 @@ class ClickSession:
             return ClickResult(False, message, q=self.sim.q, tip=self.sim.tip_position())
         except ClosedError:
             return ClickResult(False, message)
+
+
+def _advance(steps) -> tuple[bool, object]:
+    """Run the generator ``steps`` to its next yield: ``(False, what it yielded)``, or ``(True, what it
+    returned)`` once it has ended."""
+    try:
+        return False, next(steps)
+    except StopIteration as stop:
+        return True, stop.value
 
 
 def _run_to_end(steps):

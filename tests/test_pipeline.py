@@ -249,3 +249,28 @@ def test_move_joints_steps_takes_one_hold_per_leg_and_yields_the_time_since_the_
         for move, waypoint, hold in zip(moves, waypoints, (0.1, 0.2), strict=True):
             np.testing.assert_allclose(move.target, tip_position(waypoint, P), atol=0)
             assert move.response.t[-1] >= hold
+
+
+def test_move_joints_steps_runs_any_controller_and_resets_it_at_each_leg():
+    """A controller written here (the Controller protocol: name, reset(), command(step)) around the default one."""
+    with RCMSim(camera=CameraSpec(160, 90)) as sim:
+        inner = sim.default_controller()
+
+        class Counting:
+            name, resets, commands = "counting", 0, 0
+
+            def reset(self):
+                self.resets += 1
+                inner.reset()
+
+            def command(self, step):
+                self.commands += 1
+                return inner.command(step)
+
+        counting = Counting()
+        waypoints = np.array([[0.1, -1.0, 0.2], [0.1, -1.0, 0.15]])
+        moves = _run_to_end(sim.move_joints_steps(waypoints, counting, hold=0.1))
+        assert [m.ok for m in moves] == [True, True]
+        assert counting.resets == 2
+        assert counting.commands == sum(len(m.response.t) - 1 for m in moves)  # one command per physics step
+        np.testing.assert_allclose(sim.q, waypoints[-1], atol=1e-4)
