@@ -82,7 +82,7 @@ if TYPE_CHECKING:
 #: What this module offers: the app, and (from :mod:`rcm_edu.pipeline` and :mod:`rcm_edu.query`) the names that
 #: notebooks, exercises, the app's page and :mod:`rcm_edu.serve` import from here.
 __all__ = ["AIM_HINT", "APPROACH_DEPTH", "CLICK_TOLERANCE", "LEG_NAMES", "LIVE_PERIOD", "MAX_APP_RESOLUTION",
-           "RESOLUTIONS", "RESULTS_KEPT", "SPEEDS", "VIEWS", "AppQuery", "ClickApp", "ClickResult",
+           "RESOLUTIONS", "RESULTS_KEPT", "SPEEDS", "VIEWS", "AppQuery", "ClickApp", "ClickResult", "ClickView",
            "approach_waypoints", "bad_query_html", "centre_pixel", "css_to_pixel", "parse_query", "status_html"]
 
 #: How often the camera image is re-rendered while the needle moves, s of wall time (at most).

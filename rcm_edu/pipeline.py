@@ -557,15 +557,16 @@ class ClickSession:
         if len(legs):
             holds = [FINAL_HOLD if leg == "insert" else LEG_HOLD for leg in legs]
             steps = self.sim.move_joints_steps(waypoints, hold=holds, chunk=CHUNK_STEPS)
-            while True:
-                try:
-                    simulated = next(steps)
-                except StopIteration as stop:
-                    moves = stop.value
-                    break
-                if start is not None and "to first command" not in timings:
-                    timings["to first command"] = time.perf_counter() - start
-                yield simulated
+            try:
+                done, value = _advance(steps)
+                while not done:
+                    if start is not None and "to first command" not in timings:
+                        timings["to first command"] = time.perf_counter() - start
+                    yield value
+                    done, value = _advance(steps)
+            finally:
+                steps.close()  # closed early (a stop): the motion ends here and the joints hold where they are
+            moves = value
         timings["motion"] = time.perf_counter() - t_motion
         timings["simulated"] = float(sum(m.response.t[-1] for m in moves))
         return moves

@@ -715,13 +715,16 @@ class RCMSim:
         for q1, duration, hold in zip(waypoints, durations, holds, strict=True):
             traj = self._joint_leg(self.q, q1, duration)
             steps = self._run_steps(*self._motion(traj, controller, hold, CONTROL_TIME_STEP, None, chunk, where))
-            while True:
-                try:
-                    t = next(steps)
-                except StopIteration as stop:
-                    response = stop.value
-                    break
-                yield elapsed + t
+            try:
+                while True:
+                    try:
+                        t = next(steps)
+                    except StopIteration as stop:
+                        response = stop.value
+                        break
+                    yield elapsed + t
+            finally:
+                steps.close()  # closed early: the leg's motion ends at once (its joints held)
             elapsed += float(response.t[-1])
             target = tip_position(q1, self.params)
             tip = self.tip_position()

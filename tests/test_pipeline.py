@@ -274,3 +274,20 @@ def test_move_joints_steps_runs_any_controller_and_resets_it_at_each_leg():
         assert counting.resets == 2
         assert counting.commands == sum(len(m.response.t) - 1 for m in moves)  # one command per physics step
         np.testing.assert_allclose(sim.q, waypoints[-1], atol=1e-4)
+
+
+def test_closing_move_joints_steps_early_stops_the_motion_where_it_is():
+    import pybullet
+
+    with RCMSim(camera=CameraSpec(160, 90)) as sim:
+        before = pybullet.getPhysicsEngineParameters(physicsClientId=sim.client)["fixedTimeStep"]
+        steps = sim.move_joints_steps([[0.6, -1.0, 0.2], [0.6, -1.2, 0.3]], chunk=10)
+        for _ in range(8):
+            next(steps)
+        steps.close()
+        assert pybullet.getPhysicsEngineParameters(physicsClientId=sim.client)["fixedTimeStep"] == before
+        q = sim.q
+        assert 0.01 < q[0] < 0.59  # stopped part-way through the first leg
+        for _ in range(300):
+            pybullet.stepSimulation(physicsClientId=sim.client)
+        np.testing.assert_allclose(sim.q, q, atol=2e-3)  # and held there
