@@ -84,7 +84,11 @@ def css_to_pixel(x_css, y_css, displayed_width, displayed_height, width: int, he
     width, height = check_image_size(width, height, where)
     if w <= 0 or h <= 0:
         raise InputError(f"the displayed image must have a size > 0 CSS px, got {w:g} x {h:g}")
-    return np.array([x * width / w - 0.5, y * height / h - 0.5])
+    pixel = np.array([x * width / w - 0.5, y * height / h - 0.5])
+    if not np.isfinite(pixel).all():  # finite numbers whose pixel overflows (x_css = 1e305 px)
+        raise InputError(f"css_to_pixel: x_css = {x:g}, y_css = {y:g} CSS px on an image shown {w:g} x {h:g} "
+                         "CSS px make a pixel beyond floating point")
+    return pixel
 
 
 def approach_waypoints(q_now, q_target, params: RCMParams | None = None, depth: float = APPROACH_DEPTH) -> np.ndarray:

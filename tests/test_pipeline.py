@@ -291,3 +291,11 @@ def test_closing_move_joints_steps_early_stops_the_motion_where_it_is():
         for _ in range(300):
             pybullet.stepSimulation(physicsClientId=sim.client)
         np.testing.assert_allclose(sim.q, q, atol=2e-3)  # and held there
+
+
+def test_css_to_pixel_refuses_a_position_whose_pixel_overflows():
+    """Found by hypothesis (tests/test_validation.py): 2.8e305 CSS px times 640 overflowed to an infinite pixel."""
+    with pytest.raises(InputError, match="x_css = 1e[+]306"):
+        rcm_edu.pipeline.css_to_pixel(1e306, 1.0, 10.0, 10.0, 640, 360)
+    with pytest.raises(InputError, match="beyond floating point"):
+        rcm_edu.pipeline.css_to_pixel(1.0, 1.0, 1e-310, 90.0, 640, 360)
