@@ -7,7 +7,8 @@ import numpy as np
 import pybullet
 
 from rcm_edu import PinholeCamera, RCMParams, RCMSim, ik, tip_position
-from rcm_edu.camera import depth_to_points, view_matrix
+from rcm_edu.camera import depth_to_points
+from rcm_edu.frustum import projection_matrix, view_matrix
 
 from .harness import Row, accuracy_row, median_time, timing_row
 
@@ -56,7 +57,7 @@ def render_rows():
     for width, height in ((1280, 720), (640, 360)):
         cam = PinholeCamera.from_fov(width, height, PinholeCamera.from_spec().fov_y_deg)
         with RCMSim(camera=cam) as sim:
-            view, proj = view_matrix(sim.camera_pose()), cam.projection_matrix()
+            view, proj = view_matrix(sim.camera_pose()), projection_matrix(cam)
 
             def bare(sim=sim, view=view, proj=proj, w=width, h=height):
                 return pybullet.getCameraImage(w, h, view, proj, renderer=pybullet.ER_TINY_RENDERER,

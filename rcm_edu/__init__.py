@@ -13,6 +13,7 @@ from importlib import import_module
 
 from .camera import PinholeCamera, linearize_depth, pixel_to_world
 from .errors import InputError, JointLimitError, NoSurfaceError, UnreachableError
+from .frame import Frame
 from .kinematics import axis_distance_to_remote_centre, camera_pose, fk, ik, jacobian, tip_position
 from .params import CameraSpec, RCMParams
 
@@ -22,7 +23,6 @@ __version__ = "0.1.0"
 # imported on first access.
 _LAZY = {
     "ClickApp": ".app",
-    "Frame": ".sim",
     "LearnedIK": ".learn",
     "RCMSim": ".sim",
     "RobotModel": ".sim",
@@ -32,6 +32,7 @@ _LAZY = {
 
 __all__ = [
     "CameraSpec",
+    "Frame",
     "InputError",
     "JointLimitError",
     "NoSurfaceError",

@@ -1,6 +1,7 @@
-"""The pinhole camera: pixel -> image -> camera -> world, depth linearisation, OpenGL frames.
+"""The camera model: pixel -> image -> camera -> world, and depth linearisation.
 
-Pure numpy (no renderer). Introduced in ``notebooks/03_camera.ipynb``. Conventions (see the
+Pure numpy (no renderer: the OpenGL matrices that make PyBullet render a camera are in
+:mod:`rcm_edu.frustum`). Introduced in ``notebooks/03_camera.ipynb``. Conventions (see the
 README): pixels follow OpenCV, integer ``(u, v)`` is the centre of column ``u``, row ``v``,
 ``u`` grows right and ``v`` down. The optical frame has x right in the image, y down and z
 forward along the optical axis (for the eye-in-hand camera: along the needle). Depth is metric
@@ -13,12 +14,17 @@ The seed's four steps, one function each:
    ``(x / z, y / z) = ((u - cx) / fx, (v - cy) / fy)``;
 3. :func:`image_to_camera`: the point ``z * (x / z, y / z, 1)`` in the optical frame;
 4. :func:`camera_to_world`: ``W_cam T . p_cam``.
+
+:class:`Camera` is what the rest of the package asks of a camera model (its size, its range, the
+two maps between pixels and the optical frame, whether a pixel is on the image);
+:class:`PinholeCamera` is one, and a real camera's calibrated model can be another.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -35,10 +41,6 @@ from .validation import (
     real,
     real_array,
 )
-
-#: ``OpenGL_optical R``: the rotation between the optical frame (x right, y down, z forward)
-#: and the OpenGL camera frame (x right, y up, looking down -z). It is its own inverse.
-OPTICAL_TO_OPENGL = np.diag([1.0, -1.0, -1.0])
 
 
 def _first(bad: np.ndarray, name: str) -> tuple[tuple[int, ...], str]:
@@ -61,6 +63,38 @@ def focal_length_px(size_px: float, fov_deg: float) -> float:
     return (size_px / 2) / math.tan(math.radians(fov_deg) / 2)
 
 
+@runtime_checkable
+class Camera(Protocol):
+    """A camera model, as :class:`~rcm_edu.frame.Frame` and :func:`pixel_to_world` use it.
+
+    Pixels follow OpenCV (integer ``(u, v)`` the centre of column ``u``, row ``v``); points are in
+    the optical frame (x right, y down, z forward), m; depth is metric z along the optical axis, m.
+    :class:`PinholeCamera` is the ideal one the simulator renders; a camera with lens distortion, or a
+    real sensor's calibration, implements the same members. ``isinstance(x, Camera)`` checks that
+    they are there, not what they compute.
+
+    Attributes
+    ----------
+    width, height : int
+        The image size, pixels.
+    far : float
+        The depth (m) at and beyond which a pixel sees no surface (a renderer's far plane, a sensor's range).
+    """
+
+    width: int
+    height: int
+    far: float
+
+    def pixel_to_camera(self, u, v, depth) -> np.ndarray:
+        """Deproject: the point (m, optical frame, shape (..., 3)) seen at pixel ``(u, v)`` with metric ``depth``."""
+
+    def camera_to_pixel(self, p_cam) -> np.ndarray:
+        """Project: the pixel ``(u, v)`` (shape (..., 2)) where a point of the optical frame (m) is imaged."""
+
+    def contains(self, u, v) -> np.ndarray:
+        """Whether ``(u, v)`` lies on the image (bool, broadcast shape of ``u`` and ``v``)."""
+
+
 @dataclass(frozen=True)
 class PinholeCamera:
     """An ideal pinhole camera without lens distortion, in OpenCV pixel conventions.
@@ -76,7 +110,7 @@ class PinholeCamera:
         whose samples fall on pixel centres).
     near, far : float
         Clipping planes of the renderer, m: depth lies in ``[near, far]``, and a pixel at
-        ``far`` sees no surface.
+        ``far`` sees no surface. :func:`rcm_edu.frustum.projection_matrix` renders with them.
 
     Examples
     --------
@@ -127,40 +161,6 @@ class PinholeCamera:
         f = focal_length_px(spec.width, spec.fov_x_deg)
         return cls(spec.width, spec.height, f, f, (spec.width - 1) / 2, (spec.height - 1) / 2, spec.near, spec.far)
 
-    @classmethod
-    def from_projection_matrix(cls, projection, width: int, height: int):
-        """The camera that PyBullet's TinyRenderer renders with an OpenGL ``projection`` matrix.
-
-        ``projection`` is the 16 floats PyBullet hands over (column-major). Measured for
-        TinyRenderer (``notebooks/03_camera.ipynb``): ``fx = P[0,0] W/2``, ``fy = P[1,1] H/2``,
-        ``cx = (W/2)(1 - P[0,2])``, ``cy = (H/2)(1 + P[1,2]) - 1``; near and far from
-        ``P[2,2] = -(f+n)/(f-n)``, ``P[2,3] = -2fn/(f-n)``. A symmetric frustum therefore gives
-        ``(W/2, H/2 - 1)``, half a pixel off the image centre in each axis. A (4, 4) array must be
-        the matrix itself (``np.reshape(P, (4, 4), order="F")``); its last row must be
-        ``(0, 0, -1, 0)``, which a row-major reshape of the 16 floats is not.
-
-        >>> P = [1.0, 0, 0, 0, 0, 16 / 9, 0, 0, 0, 0, -1.0100503, -1, 0, 0, -0.0201005, 0]
-        >>> cam = PinholeCamera.from_projection_matrix(P, 1280, 720)
-        >>> cam.cx, cam.cy, round(cam.near, 6), round(cam.far, 3)
-        (640.0, 359.0, 0.01, 2.0)
-        """
-        width, height = check_image_size(width, height, "PinholeCamera.from_projection_matrix")
-        P = check_finite(projection, "projection")
-        if P.size != 16:
-            raise InputError(f"projection must hold 16 floats (a 4x4 matrix), got {P.size}")
-        P = P.reshape(4, 4, order="F") if P.ndim == 1 else P
-        if P.shape != (4, 4) or not np.allclose(P[3], [0.0, 0.0, -1.0, 0.0], rtol=0.0, atol=1e-9):
-            raise InputError(
-                f"projection must be an OpenGL perspective matrix, whose last row is (0, 0, -1, 0); got "
-                f"{np.reshape(P, (4, 4))[3].tolist()} (transposed? PyBullet's 16 floats are column-major: "
-                "np.reshape(P, (4, 4), order='F'))"
-            )
-        near, far = P[2, 3] / (P[2, 2] - 1), P[2, 3] / (P[2, 2] + 1)
-        return cls(
-            width, height, float(P[0, 0] * width / 2), float(P[1, 1] * height / 2),
-            float((width / 2) * (1 - P[0, 2])), float((height / 2) * (1 + P[1, 2]) - 1), float(near), float(far),
-        )
-
     # --- the matrices -------------------------------------------------------------------
 
     @property
@@ -177,28 +177,6 @@ class PinholeCamera:
     def fov_y_deg(self) -> float:
         """Vertical field of view, degrees (PyBullet's ``fov``)."""
         return math.degrees(2 * math.atan(self.height / (2 * self.fy)))
-
-    def projection_matrix(self) -> tuple[float, ...]:
-        """The OpenGL projection (16 floats, column-major) that makes TinyRenderer render this camera.
-
-        The inverse of :meth:`from_projection_matrix`: ``P[0,2] = 1 - 2 cx / W``,
-        ``P[1,2] = 2 (cy + 1) / H - 1``. For the centred camera that is the frustum shifted by
-        half a pixel, ``P[0,2] = 1/W``, ``P[1,2] = 1/H``: the samples fall on pixel centres.
-
-        >>> P = np.reshape(PinholeCamera.from_spec().projection_matrix(), (4, 4), order="F")
-        >>> bool(np.isclose(P[0, 2], 1 / 1280) and np.isclose(P[1, 2], 1 / 720))
-        True
-        """
-        n, f = self.near, self.far
-        P = np.zeros((4, 4))
-        P[0, 0] = 2 * self.fx / self.width
-        P[1, 1] = 2 * self.fy / self.height
-        P[0, 2] = 1 - 2 * self.cx / self.width
-        P[1, 2] = 2 * (self.cy + 1) / self.height - 1
-        P[2, 2] = -(f + n) / (f - n)
-        P[2, 3] = -2 * f * n / (f - n)
-        P[3, 2] = -1.0
-        return tuple(float(x) for x in P.flatten(order="F"))
 
     # --- the seed's steps 2 and 3, and their inverse --------------------------------------
 
@@ -322,22 +300,23 @@ def world_to_camera(p_world, T_world_cam) -> np.ndarray:
     return np.einsum("...ji,...j->...i", R, p - t)
 
 
-def pixel_to_world(u, v, depth, camera: PinholeCamera, T_world_cam) -> np.ndarray:
+def pixel_to_world(u, v, depth, camera: Camera, T_world_cam) -> np.ndarray:
     """The world point (m) seen at pixel ``(u, v)`` with metric ``depth`` (m), shape (..., 3).
 
-    All four steps: pixel -> image -> camera -> world. ``T_world_cam`` is the camera's optical
-    frame in the world (``rcm_edu.camera_pose(q)``).
+    All four steps: pixel -> image -> camera -> world, for any :class:`Camera` (steps 2 and 3 are
+    its ``pixel_to_camera``). ``T_world_cam`` is the camera's optical frame in the world
+    (``rcm_edu.camera_pose(q)``).
 
     >>> cam = PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5)
     >>> T = np.eye(4); T[:3, 3] = [0.0, 0.0, 0.3]
     >>> pixel_to_world(819.5, 239.5, 0.2, cam, T)
     array([0.2, 0. , 0.5])
     """
-    instance(camera, PinholeCamera, "camera", "pixel_to_world")
+    instance(camera, Camera, "camera", "pixel_to_world")
     return camera_to_world(camera.pixel_to_camera(u, v, depth), T_world_cam)
 
 
-def world_to_pixel(p_world, camera: PinholeCamera, T_world_cam) -> np.ndarray:
+def world_to_pixel(p_world, camera: Camera, T_world_cam) -> np.ndarray:
     """The pixel ``(u, v)`` where a world point (m) projects, shape (..., 2); inverse of :func:`pixel_to_world`.
 
     >>> cam = PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5)
@@ -345,11 +324,11 @@ def world_to_pixel(p_world, camera: PinholeCamera, T_world_cam) -> np.ndarray:
     >>> world_to_pixel([0.2, 0.0, 0.5], cam, T)
     array([819.5, 239.5])
     """
-    instance(camera, PinholeCamera, "camera", "world_to_pixel")
+    instance(camera, Camera, "camera", "world_to_pixel")
     return camera.camera_to_pixel(world_to_camera(p_world, T_world_cam))
 
 
-def depth_to_points(depth, camera: PinholeCamera, T_world_cam=None) -> np.ndarray:
+def depth_to_points(depth, camera: Camera, T_world_cam=None) -> np.ndarray:
     """A whole depth image (H, W), metric z in m, as points (H, W, 3), m.
 
     In the optical frame, or in the world when ``T_world_cam`` is given. The vectorised path:
@@ -360,11 +339,11 @@ def depth_to_points(depth, camera: PinholeCamera, T_world_cam=None) -> np.ndarra
     >>> depth_to_points(np.full((3, 4), 0.5), cam)[0, 0]
     array([-0.375, -0.25 ,  0.5  ])
     """
-    instance(camera, PinholeCamera, "camera", "depth_to_points")
+    instance(camera, Camera, "camera", "depth_to_points")
     depth = check_finite(depth, "depth")
     if depth.shape != (camera.height, camera.width):
         raise InputError(f"depth must have the camera's shape ({camera.height}, {camera.width}), got {depth.shape}")
-    u, v = camera.pixel_grid()
+    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(float)
     points = camera.pixel_to_camera(u, v, depth)
     return points if T_world_cam is None else camera_to_world(points, T_world_cam)
 
@@ -400,37 +379,3 @@ def depth_to_buffer(depth, near: float, far: float) -> np.ndarray:
         index, where = _first(outside, "depth")
         raise InputError(f"depth must lie in [{near}, {far}] m; {where} is {float(z[index])!r} m")
     return far * (z - near) / (z * (far - near))
-
-
-def opengl_pose(T_world_cam) -> np.ndarray:
-    """``W_gl T``: the OpenGL camera frame (x right, y up, looking down -z) of an optical frame ``W_cam T``.
-
-    Same origin; y and z flipped. Its own inverse: ``opengl_pose(opengl_pose(T)) == T``.
-
-    >>> opengl_pose(np.eye(4))[:3, :3]
-    array([[ 1.,  0.,  0.],
-           [ 0., -1.,  0.],
-           [ 0.,  0., -1.]])
-    """
-    T = as_poses(T_world_cam, "T_world_cam").copy()
-    T[..., :3, :3] = T[..., :3, :3] @ OPTICAL_TO_OPENGL
-    return T
-
-
-def view_matrix(T_world_cam) -> tuple[float, ...]:
-    """The OpenGL view matrix (16 floats, column-major, as PyBullet takes it) of an optical frame.
-
-    ``gl_W T``, the inverse of :func:`opengl_pose`: it maps world points into the OpenGL camera frame.
-
-    >>> V = np.reshape(view_matrix(np.eye(4)), (4, 4), order="F")
-    >>> bool(np.allclose(V, np.diag([1.0, -1.0, -1.0, 1.0])))
-    True
-    """
-    T = opengl_pose(T_world_cam)
-    if T.shape != (4, 4):
-        raise InputError(f"view_matrix takes one pose (4, 4), got shape {T.shape}")
-    R, t = T[:3, :3], T[:3, 3]
-    V = np.eye(4)
-    V[:3, :3] = R.T
-    V[:3, 3] = -R.T @ t
-    return tuple(float(x) for x in V.flatten(order="F"))

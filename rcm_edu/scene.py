@@ -1,7 +1,8 @@
 """The world around the robot, as plain geometry: a table and a few coloured targets.
 
 One source of numbers for every consumer: :mod:`rcm_edu.sim` builds PyBullet bodies from
-it and :mod:`rcm_edu.viz` draws the same shapes in meshcat. World frame {W}, metres; the
+it and :mod:`rcm_edu.viz` draws the same shapes in meshcat. :func:`cast_rays` intersects
+rays with it exactly (``notebooks/03_camera.ipynb`` derives it). World frame {W}, metres; the
 table top is the plane z = 0.
 """
 
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .validation import as_vectors, broadcast_shape, instance
 
 #: Named colours (RGBA, 0..1) for the targets, in the order they are used.
 TARGET_COLOURS = {
@@ -62,6 +64,74 @@ class Scene:
 
     table: Box
     targets: tuple[Box | Sphere, ...]
+
+    @property
+    def shapes(self) -> tuple[Box | Sphere, ...]:
+        """The table, then the targets: what an index of :func:`cast_rays` counts."""
+        return (self.table, *self.targets)
+
+
+def _box_entry(box: Box, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The ray parameter t >= 0 where each ray enters ``box`` (slab method, in the box's frame); inf if never."""
+    T = box.pose
+    o, d = (origins - T[:3, 3]) @ T[:3, :3], directions @ T[:3, :3]  # into the box frame: R^T (p - c)
+    h = np.array(box.half_extents)
+    # d_i = 0 (or subnormal): the ray is parallel to slab i, t = +-inf (nan for a ray in the slab's boundary plane).
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t_a, t_b = (-h - o) / d, (h - o) / d
+    t_in, t_out = np.minimum(t_a, t_b).max(axis=-1), np.maximum(t_a, t_b).min(axis=-1)
+    return np.where((t_in <= t_out) & (t_in >= 0), t_in, np.inf)
+
+
+def _sphere_entry(sphere: Sphere, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The ray parameter t >= 0 where each ray enters ``sphere`` (the smaller root of the quadratic); inf if never."""
+    oc = origins - np.array(sphere.center)
+    a = np.sum(directions**2, axis=-1)
+    b = 2 * np.sum(directions * oc, axis=-1)
+    c = np.sum(oc**2, axis=-1) - sphere.radius**2
+    disc = b * b - 4 * a * c
+    t = (-b - np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
+    return np.where((disc >= 0) & (t >= 0), t, np.inf)
+
+
+def cast_rays(scene: Scene, origins, directions) -> tuple[np.ndarray, np.ndarray]:
+    """Where each ray ``origin + t * direction`` (t >= 0) first meets ``scene``: ``(index, t)``, exactly.
+
+    ``origins`` and ``directions`` (world, m) have shape (..., 3) and broadcast (one camera origin,
+    many directions); a direction need not be a unit vector, but must not be zero. ``index`` (int)
+    is the shape met in :attr:`Scene.shapes` (0 the table, ``i + 1`` the target
+    ``scene.targets[i]``), -1 for a ray that meets nothing; ``t`` is the ray parameter there (inf
+    for a miss): the distance in m for unit directions, the metric depth for camera rays whose
+    optical-frame z is 1. The point met is ``origin + t * direction``.
+
+    Closed form, no renderer: a box is the intersection of three slabs in its own frame (the ray
+    is inside between the largest entry and the smallest exit), a sphere a quadratic in t. A ray
+    meets a solid where it enters it: one starting on a surface and heading in meets it at t = 0,
+    one starting inside does not meet that shape (as PyBullet's ``rayTest``); a ray lying in the
+    plane of a box face meets that face nowhere.
+
+    >>> scene = Scene(Box("table", (0.0, 0.0, -0.01), (0.4, 0.4, 0.01), TABLE_COLOUR), ())
+    >>> index, t = cast_rays(scene, [0.0, 0.0, 0.3], [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
+    >>> index.tolist(), t.tolist()
+    ([0, -1], [0.3, inf])
+    """
+    scene = instance(scene, Scene, "scene", "cast_rays")
+    o = as_vectors(origins, "origins", where="cast_rays")
+    d = as_vectors(directions, "directions", where="cast_rays")
+    shape = broadcast_shape({"origins[..., 0]": o.shape[:-1], "directions[..., 0]": d.shape[:-1]}, "cast_rays")
+    scale = np.abs(d).max(axis=-1)
+    if (scale == 0).any():
+        where = f"directions{[int(i) for i in np.argwhere(scale == 0)[0]]}" if scale.ndim else "directions"
+        raise InputError(f"cast_rays: {where} is the zero vector; a ray needs a direction")
+    # Cast along d / max|d_i| (a length in [1, sqrt(3)]: no overflow or underflow in |d|^2), then rescale t.
+    o, d = np.broadcast_to(o, (*shape, 3)), np.broadcast_to(d / scale[..., None], (*shape, 3))
+    best, index = np.full(shape, np.inf), np.full(shape, -1)
+    for k, body in enumerate(scene.shapes):
+        t = _box_entry(body, o, d) if isinstance(body, Box) else _sphere_entry(body, o, d)
+        nearer = t < best
+        best, index = np.where(nearer, t, best), np.where(nearer, k, index)
+    with np.errstate(over="ignore"):  # a direction of 1e-300 m takes t = inf to get anywhere
+        return index, best / np.broadcast_to(scale, shape)
 
 
 #: The patch of table the camera sees from the home pose (world x, y ranges, m), where targets go.

@@ -11,31 +11,29 @@ from __future__ import annotations
 import math
 import tempfile
 import weakref
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import control
 from ._pybullet import pybullet
-from .camera import PinholeCamera, camera_to_world, depth_to_points, linearize_depth, view_matrix, world_to_pixel
+from .camera import PinholeCamera, linearize_depth
 from .errors import (
     ClosedError,
     InputError,
     InputTypeError,
     JointLimitError,
-    NoSurfaceError,
     SimClosedError,
     UnreachableError,
 )
+from .frame import Frame  # also re-exported: ``from rcm_edu.sim import Frame`` works until the merge moves its users
+from .frustum import projection_matrix, view_matrix
 from .kinematics import ik
 from .params import CameraSpec, RCMParams
 from .robot import JOINT_NAMES, LINK_NAMES, urdf
-from .scene import Box, Scene, Sphere, default_scene
+from .scene import Box, Scene, Sphere, cast_rays, default_scene
 from .validation import (
     as_vectors,
-    broadcast_shape,
-    check_finite,
     choice,
     default,
     flag,
@@ -43,7 +41,6 @@ from .validation import (
     integer,
     motion_time,
     real,
-    real_array,
 )
 
 #: Gravity in the world frame, m/s^2.
@@ -61,117 +58,6 @@ SCENE_GROUP, ROBOT_GROUP = 1, 2
 #: 0 to 0.2 kg unknown to the model) up to 3.1e-6 m; 2e-5 m is 6 times that and moves the tip 20
 #: micrometres. Beyond these a joint really is outside its limits.
 LIMIT_TOLERANCE = (1e-4, 1e-4, 2e-5)
-
-
-@dataclass(frozen=True, eq=False)
-class Frame:
-    """One rendered camera frame and everything needed to turn its pixels into world points (read-only arrays).
-
-    Attributes
-    ----------
-    rgb : ndarray (H, W, 3) uint8
-        The colour image; row 0 is the top row.
-    depth : ndarray (H, W) float
-        Metric depth, z along the optical axis, m (the far plane where nothing is seen).
-    seg : ndarray (H, W) int
-        The PyBullet body id seen at each pixel; -1 for the background.
-    camera : PinholeCamera
-        The intrinsics that rendered the frame.
-    T_world_cam : ndarray (4, 4)
-        ``W_cam T``, the optical frame in the world when the frame was rendered.
-    q : ndarray (3,)
-        The joint values when the frame was rendered (rad, rad, m).
-    """
-
-    rgb: np.ndarray
-    depth: np.ndarray
-    seg: np.ndarray
-    camera: PinholeCamera
-    T_world_cam: np.ndarray
-    q: np.ndarray
-
-    def __post_init__(self):
-        cam = self.camera
-        if not isinstance(cam, PinholeCamera):
-            raise InputTypeError(f"Frame.camera must be a PinholeCamera, got {type(cam).__name__}")
-        shapes = {"rgb": (cam.height, cam.width, 3), "depth": (cam.height, cam.width),
-                  "seg": (cam.height, cam.width), "T_world_cam": (4, 4), "q": (3,)}
-        for name, shape in shapes.items():
-            if name in ("rgb", "seg"):
-                try:
-                    value = np.array(getattr(self, name))  # a copy: the caller's arrays stay writeable
-                except (TypeError, ValueError):
-                    value = np.array(None)
-                if value.dtype.kind not in "iu":
-                    raise InputTypeError(f"Frame.{name} must be an integer array (uint8 colours, body ids), "
-                                         f"got dtype {value.dtype}")
-            else:
-                value = np.array(check_finite(getattr(self, name), name, "Frame"))
-            if value.shape != shape:
-                raise InputError(f"Frame.{name} must have shape {shape} for this camera, got {value.shape}")
-            value.flags.writeable = False  # a frame is a record of what was seen
-            object.__setattr__(self, name, value)
-
-    @property
-    def surface(self) -> np.ndarray:
-        """(H, W) bool: the pixels that see a surface nearer than the far plane."""
-        return (self.seg >= 0) & (self.depth < self.camera.far)
-
-    def pixel_to_world(self, u, v) -> np.ndarray:
-        """The world point (m) under pixel ``(u, v)``, shape (..., 3).
-
-        ``(u, v)`` may be fractional (a click): the ray goes through ``(u, v)`` and its depth is
-        that of the nearest pixel. Raises :class:`~rcm_edu.errors.NoSurfaceError` for a pixel
-        outside the image, on the background, or not finite.
-
-        >>> with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90))) as sim:
-        ...     frame = sim.render()
-        >>> abs(float(frame.pixel_to_world(10, 45)[2])) < 1e-5  # a pixel on the table top, z = 0
-        True
-        >>> frame.pixel_to_world(80, 90)
-        Traceback (most recent call last):
-        ...
-        rcm_edu.errors.NoSurfaceError: pixel (80, 90) is outside the 160x90 image
-        """
-        where = "Frame.pixel_to_world"
-        u, v = real_array(u, "u", where), real_array(v, "v", where)
-        broadcast_shape({"u": u.shape, "v": v.shape}, where)
-        u, v = np.broadcast_arrays(u, v)
-        finite = np.isfinite(u) & np.isfinite(v)
-        inside = finite & self.camera.contains(np.where(finite, u, 0), np.where(finite, v, 0))
-        iu = np.rint(np.where(inside, u, 0)).astype(int)
-        iv = np.rint(np.where(inside, v, 0)).astype(int)
-        seen = inside & self.surface[iv, iu]
-        if not seen.all():
-            index = tuple(int(i) for i in np.argwhere(~seen)[0])
-            bu, bv = float(u[index]), float(v[index])
-            where = f"pixel ({bu:g}, {bv:g})" + (f" at index {index[0] if len(index) == 1 else index}" if index else "")
-            if not finite[index]:
-                reason = "is not finite"
-            elif not inside[index]:
-                reason = f"is outside the {self.camera.width}x{self.camera.height} image"
-            else:
-                reason = f"sees no surface within {self.camera.far:g} m"
-            count = int((~seen).sum())
-            more = "" if count == 1 else f" ({count} of {seen.size} pixels see no surface)"
-            raise NoSurfaceError(f"{where} {reason}{more}")
-        return camera_to_world(self.camera.pixel_to_camera(u, v, self.depth[iv, iu]), self.T_world_cam)
-
-    def world_to_pixel(self, p_world) -> np.ndarray:
-        """The pixel ``(u, v)`` where a world point (m) projects in this frame, shape (..., 2)."""
-        return world_to_pixel(p_world, self.camera, self.T_world_cam)
-
-    def point_cloud(self, step: int = 1) -> tuple[np.ndarray, np.ndarray]:
-        """The pixels that see a surface as world points (N, 3), m, and their colours (N, 3) uint8.
-
-        ``step`` keeps every step-th row and column (a lighter cloud for plotting).
-        """
-        step = integer(step, "step", "Frame.point_cloud", low=1)
-        points = depth_to_points(self.depth, self.camera, self.T_world_cam)
-        keep = np.zeros_like(self.surface)
-        keep[::step, ::step] = True
-        keep &= self.surface
-        return points[keep], self.rgb[keep]
 
 
 def _run_to_end(steps):
@@ -383,17 +269,23 @@ class RCMSim:
     def scene_hit(self, start, end) -> tuple[int, np.ndarray] | None:
         """The first table or target surface on the segment ``start -> end`` (world, m), or None.
 
-        Returns ``(body id, world point)``. PyBullet's ``rayTest`` against the scene's collision
-        shapes only (the robot's links are not hit): exact on the table, approximate to about a
-        millimetre on small boxes and spheres (``notebooks/03_camera.ipynb``), so a safety
-        check, not a measurement.
+        Returns ``(body id, world point)``: exact, from the scene's geometry
+        (:func:`rcm_edu.scene.cast_rays`), not from PyBullet (its ``rayTest`` is off by about a
+        millimetre on small boxes and spheres, ``notebooks/03_camera.ipynb``). The robot's links are
+        not part of the scene. A segment that starts on a surface and heads into the body meets it at
+        ``start``; one that starts inside a body does not meet that body, as with ``rayTest``; an
+        empty segment (``start == end``) meets nothing.
         """
         a, b = as_vectors(start, "start", where="RCMSim.scene_hit"), as_vectors(end, "end", where="RCMSim.scene_hit")
         if a.shape != (3,) or b.shape != (3,):
             raise InputError(f"scene_hit takes two points of shape (3,), got {a.shape} and {b.shape}")
-        body, _, _, point, _ = pybullet.rayTestBatch([a.tolist()], [b.tolist()], collisionFilterMask=SCENE_GROUP,
-                                                     physicsClientId=self.client)[0]
-        return None if body < 0 else (int(body), np.array(point))
+        self.client  # noqa: B018 -- a closed sim raises SimClosedError, though the cast needs no PyBullet
+        if np.array_equal(a, b):
+            return None
+        index, t = cast_rays(self.scene, a, b - a)
+        if index < 0 or t > 1.0:
+            return None
+        return (self.table_id, *self.target_ids)[int(index)], a + float(t) * (b - a)
 
     # --- the camera -------------------------------------------------------------------------
 
@@ -409,7 +301,7 @@ class RCMSim:
             cam = PinholeCamera.from_spec(cam)
         T = self.camera_pose()
         _, _, rgba, buffer, seg = pybullet.getCameraImage(
-            cam.width, cam.height, view_matrix(T), cam.projection_matrix(),
+            cam.width, cam.height, view_matrix(T), projection_matrix(cam),
             renderer=pybullet.ER_TINY_RENDERER, physicsClientId=self.client,
         )
         shape = (cam.height, cam.width)

@@ -1,39 +1,25 @@
-"""Independent oracles shared by the tests: the exact first hit of camera rays with the scene.
+"""Oracles shared by the tests: the exact first hit of camera rays with the scene, and geometry checks.
 
-The scene's geometry (``rcm_edu.scene``) is intersected in closed form, boxes by the slab method
-in each box's frame and spheres by the quadratic, with no renderer and no depth buffer involved.
+The exact scene is the package's own closed-form caster, :func:`rcm_edu.scene.cast_rays` (boxes by
+the slab method in each box's frame, spheres by the quadratic; no renderer, no depth buffer).
+``tests/test_scene.py`` checks it against independent oracles (points on faces and spheres in
+closed form, signed distances, PyBullet's ``rayTest``), so it can serve as one for the renderer
+and the click pipeline.
 """
 
 import numpy as np
 
-from rcm_edu.scene import Box
+from rcm_edu.scene import cast_rays
 
 
 def ray_hits(scene, origin, directions):
-    """Exact first hit of rays ``origin + t * direction`` with the scene: (t, index of the shape).
+    """Exact first hit of rays ``origin + t * direction`` with the scene: ``(t, index of the shape)``.
 
-    Boxes by the slab method in each box's frame, the sphere in closed form; index 0 is the
-    table, i + 1 is ``scene.targets[i]``; t = inf and index -1 for a miss.
+    :func:`rcm_edu.scene.cast_rays` in the order these tests use: index 0 is the table, i + 1 is
+    ``scene.targets[i]``; t = inf and index -1 for a miss.
     """
-    best = np.full(directions.shape[:-1], np.inf)
-    who = np.full(directions.shape[:-1], -1)
-    for k, shape in enumerate((scene.table, *scene.targets)):
-        if isinstance(shape, Box):
-            T = shape.pose
-            o, dirs = (origin - T[:3, 3]) @ T[:3, :3], directions @ T[:3, :3]
-            h = np.array(shape.half_extents)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t_a, t_b = (-h - o) / dirs, (h - o) / dirs
-            t_in, t_out = np.minimum(t_a, t_b).max(axis=-1), np.maximum(t_a, t_b).min(axis=-1)
-            t = np.where((t_in <= t_out) & (t_in > 0), t_in, np.inf)
-        else:
-            oc = origin - np.array(shape.center)
-            a, b = np.sum(directions**2, axis=-1), 2 * directions @ oc
-            disc = b * b - 4 * a * (oc @ oc - shape.radius**2)
-            t = np.where(disc >= 0, (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a), np.inf)
-        nearer = t < best
-        best, who = np.where(nearer, t, best), np.where(nearer, k, who)
-    return best, who
+    index, t = cast_rays(scene, origin, directions)
+    return t, index
 
 
 def exact_points(frame, scene, u, v):

@@ -1,6 +1,8 @@
-"""The pinhole camera model against OpenCV, PyBullet's own matrix helpers and round trips."""
+"""The camera model against OpenCV, PyBullet's own matrix helpers and round trips; the Camera protocol."""
 
 import math
+import subprocess
+import sys
 
 import cv2
 import numpy as np
@@ -9,18 +11,28 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rcm_edu import CameraSpec, InputError, PinholeCamera, RCMParams, camera_pose, linearize_depth, pixel_to_world
+from rcm_edu import (
+    CameraSpec,
+    Frame,
+    InputError,
+    NoSurfaceError,
+    PinholeCamera,
+    RCMParams,
+    camera_pose,
+    linearize_depth,
+    pixel_to_world,
+)
 from rcm_edu.camera import (
+    Camera,
     camera_to_world,
     depth_to_buffer,
     depth_to_points,
     focal_length_px,
     image_to_camera,
-    opengl_pose,
-    view_matrix,
     world_to_camera,
     world_to_pixel,
 )
+from rcm_edu.frustum import opengl_pose, pinhole_from_projection, projection_matrix, view_matrix
 
 CAM = PinholeCamera.from_spec(CameraSpec())
 # An asymmetric camera, so that a swapped fx/fy or cx/cy would show.
@@ -53,7 +65,7 @@ def test_from_fov_matches_pybullet_projection_matrix():
     # PyBullet's computeProjectionMatrixFOV takes the vertical field of view in degrees.
     fov_y, w, h = 41.0, 800, 600
     P = pybullet.computeProjectionMatrixFOV(fov_y, w / h, 0.05, 4.0)
-    from_pb = PinholeCamera.from_projection_matrix(P, w, h)
+    from_pb = pinhole_from_projection(P, w, h)
     from_fov = PinholeCamera.from_fov(w, h, fov_y, 0.05, 4.0)
     assert from_pb.fx == pytest.approx(from_fov.fx, rel=1e-6)
     assert from_pb.fy == pytest.approx(from_fov.fy, rel=1e-6)
@@ -65,17 +77,17 @@ def test_from_fov_matches_pybullet_projection_matrix():
 def test_projection_matrix_of_the_tinyrenderer_centred_camera_is_pybullets_symmetric_frustum():
     cam = PinholeCamera(1280, 720, CAM.fx, CAM.fy, 640.0, 359.0, CAM.near, CAM.far)
     expected = pybullet.computeProjectionMatrixFOV(CAM.fov_y_deg, 1280 / 720, CAM.near, CAM.far)
-    np.testing.assert_allclose(cam.projection_matrix(), expected, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(projection_matrix(cam), expected, rtol=1e-6, atol=1e-7)
 
 
 def test_centred_camera_is_rendered_with_the_half_pixel_shifted_frustum():
-    P = np.reshape(CAM.projection_matrix(), (4, 4), order="F")
+    P = np.reshape(projection_matrix(CAM), (4, 4), order="F")
     assert P[0, 2] == pytest.approx(1 / 1280) and P[1, 2] == pytest.approx(1 / 720)
 
 
 @pytest.mark.parametrize("cam", [CAM, ODD])
 def test_projection_matrix_round_trip(cam):
-    back = PinholeCamera.from_projection_matrix(cam.projection_matrix(), cam.width, cam.height)
+    back = pinhole_from_projection(projection_matrix(cam), cam.width, cam.height)
     for name in ("fx", "fy", "cx", "cy", "near", "far"):
         assert getattr(back, name) == pytest.approx(getattr(cam, name), rel=1e-12), name
 
@@ -182,7 +194,7 @@ def test_bad_input_raises_with_a_message():
     with pytest.raises(InputError, match="buffer must be finite"):
         linearize_depth(np.nan, 0.01, 2.0)
     with pytest.raises(InputError, match="16 floats"):
-        PinholeCamera.from_projection_matrix(np.zeros(9), 640, 480)
+        pinhole_from_projection(np.zeros(9), 640, 480)
     with pytest.raises(InputError, match=r"T_world_cam must have shape \(\.\.\., 4, 4\)"):
         camera_to_world([0.0, 0.0, 1.0], np.eye(3))
 
@@ -197,12 +209,107 @@ def test_depth_on_or_behind_the_camera_is_refused(depth, where):
         image_to_camera([[0.1, 0.2], [0.0, 0.0]], depth)
 
 
-def test_from_projection_matrix_refuses_a_row_major_reshape_of_pybullets_floats():
+def test_pinhole_from_projection_refuses_a_row_major_reshape_of_pybullets_floats():
     flat = pybullet.computeProjectionMatrixFOV(fov=40.0, aspect=4 / 3, nearVal=0.02, farVal=3.0)
-    good = PinholeCamera.from_projection_matrix(np.reshape(flat, (4, 4), order="F"), 640, 480)
+    good = pinhole_from_projection(np.reshape(flat, (4, 4), order="F"), 640, 480)
     assert math.isclose(good.near, 0.02, rel_tol=1e-5) and math.isclose(good.far, 3.0, rel_tol=1e-5)  # float32
     hint = r"transposed\? PyBullet's 16 floats are column-major: np\.reshape\(P, \(4, 4\), order='F'\)"
     with pytest.raises(InputError, match=hint):
-        PinholeCamera.from_projection_matrix(np.reshape(flat, (4, 4)), 640, 480)
+        pinhole_from_projection(np.reshape(flat, (4, 4)), 640, 480)
     with pytest.raises(InputError, match=hint):  # the same mistake, flattened again
-        PinholeCamera.from_projection_matrix(np.reshape(flat, (4, 4)).flatten(order="F"), 640, 480)
+        pinhole_from_projection(np.reshape(flat, (4, 4)).flatten(order="F"), 640, 480)
+
+
+# --- the Camera protocol: a second camera model drives Frame -------------------------------------------
+
+
+class EquidistantFisheye:
+    """A camera model that is not a pinhole: the equidistant fisheye, pixel radius ``r = f * angle off the axis``.
+
+    Written here, from the model's definition only, to drive :class:`Frame` and :func:`pixel_to_world`
+    through the :class:`Camera` protocol (no fx/fy/cx/cy/K for them to read).
+    """
+
+    def __init__(self, width, height, f, far=2.0):
+        self.width, self.height, self.f, self.far = width, height, f, far
+        self.cx, self.cy = (width - 1) / 2, (height - 1) / 2
+
+    def pixel_to_camera(self, u, v, depth):
+        du, dv = np.asarray(u, float) - self.cx, np.asarray(v, float) - self.cy
+        angle, azimuth = np.hypot(du, dv) / self.f, np.arctan2(dv, du)
+        ray = np.stack([np.sin(angle) * np.cos(azimuth), np.sin(angle) * np.sin(azimuth), np.cos(angle)], axis=-1)
+        return ray * (np.asarray(depth, float) / np.cos(angle))[..., None]  # depth is z, not the ray length
+
+    def camera_to_pixel(self, p_cam):
+        p = np.asarray(p_cam, float)
+        angle = np.arctan2(np.hypot(p[..., 0], p[..., 1]), p[..., 2])
+        azimuth = np.arctan2(p[..., 1], p[..., 0])
+        return np.stack([self.cx + self.f * angle * np.cos(azimuth), self.cy + self.f * angle * np.sin(azimuth)], -1)
+
+    def contains(self, u, v):
+        u, v = np.asarray(u, float), np.asarray(v, float)
+        return (u >= -0.5) & (u < self.width - 0.5) & (v >= -0.5) & (v < self.height - 0.5)
+
+
+FISHEYE = EquidistantFisheye(64, 48, 40.0)  # at most 1 rad off the axis in the corners
+
+
+def wall_frame(camera, T, depth=0.4):
+    """A frame of ``camera`` at pose ``T`` seeing a wall ``depth`` m ahead (the plane z = depth, optical frame)."""
+    h, w = camera.height, camera.width
+    return Frame(np.zeros((h, w, 3), np.uint8), np.full((h, w), depth), np.zeros((h, w), np.int32), camera, T,
+                 np.zeros(3))
+
+
+def test_pinhole_camera_is_a_camera_and_a_camera_spec_is_not():
+    assert isinstance(CAM, Camera) and isinstance(ODD, Camera) and isinstance(FISHEYE, Camera)
+    assert not isinstance(CameraSpec(), Camera)  # a size and planes, but no projection
+
+
+def test_a_frame_of_another_camera_model_turns_pixels_into_points_by_that_model():
+    T = random_pose(np.random.default_rng(7))
+    frame = wall_frame(FISHEYE, T)
+    rng = np.random.default_rng(8)
+    u, v = rng.uniform(-0.5, 63.4, 200), rng.uniform(-0.5, 47.4, 200)
+    p_world = frame.pixel_to_world(u, v)
+    p_cam = (p_world - T[:3, 3]) @ T[:3, :3]
+    # The fisheye's defining property, from the pixel alone: the angle off the axis is r / f, the azimuth the
+    # pixel's; the wall fixes z.
+    np.testing.assert_allclose(p_cam[:, 2], 0.4, atol=1e-12)
+    angle = np.arctan2(np.hypot(p_cam[:, 0], p_cam[:, 1]), p_cam[:, 2])
+    np.testing.assert_allclose(angle, np.hypot(u - FISHEYE.cx, v - FISHEYE.cy) / FISHEYE.f, atol=1e-12)
+    np.testing.assert_allclose(np.arctan2(p_cam[:, 1], p_cam[:, 0]),
+                               np.arctan2(v - FISHEYE.cy, u - FISHEYE.cx), atol=1e-12)
+    # A pinhole with the same focal length would put the same pixels elsewhere: the model is the one used.
+    pinhole = PinholeCamera(64, 48, FISHEYE.f, FISHEYE.f, FISHEYE.cx, FISHEYE.cy)
+    assert np.linalg.norm(wall_frame(pinhole, T).pixel_to_world(u, v) - p_world, axis=-1).max() > 0.1
+    np.testing.assert_allclose(frame.world_to_pixel(p_world), np.column_stack([u, v]), atol=1e-9)
+    np.testing.assert_allclose(pixel_to_world(u, v, 0.4, FISHEYE, T), p_world, atol=1e-15)
+    points, _ = frame.point_cloud()
+    assert points.shape == (64 * 48, 3)
+    with pytest.raises(NoSurfaceError, match=r"pixel \(64, 3\) is outside the 64x48 image"):
+        frame.pixel_to_world(64, 3)
+
+
+def test_a_frame_refuses_a_camera_without_the_protocols_members():
+    args = wall_frame(FISHEYE, np.eye(4))
+    with pytest.raises(InputError, match=r"Frame.camera must be a Camera \(width, height, far, pixel_to_camera"):
+        Frame(args.rgb, args.depth, args.seg, CameraSpec(64, 48), args.T_world_cam, args.q)
+    with pytest.raises(InputError, match="pixel_to_world: camera must be a Camera, got CameraSpec"):
+        pixel_to_world(1.0, 2.0, 0.3, CameraSpec(), np.eye(4))
+
+
+@pytest.mark.timeout(120)
+def test_a_frame_imports_without_pybullet_or_widgets():
+    """A real camera can make a Frame: ``rcm_edu.frame`` and ``from rcm_edu import Frame`` load no simulator."""
+    code = (
+        "import sys\n"
+        "import rcm_edu.frame\n"
+        "from rcm_edu import Frame\n"
+        "assert Frame is rcm_edu.frame.Frame\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('pybullet', 'ipywidgets', 'meshcat'))\n"
+        "print(heavy, 'rcm_edu.sim' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=100, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[] False"

@@ -21,6 +21,7 @@ from rcm_edu import (
     fk,
 )
 from rcm_edu.errors import SimClosedError
+from rcm_edu.frustum import projection_matrix
 from rcm_edu.scene import Box
 
 P = RCMParams()
@@ -227,7 +228,7 @@ def test_pixel_to_world_lies_on_the_exact_box_surface(sim, frames, pose):
 def test_the_tinyrenderer_principal_point_of_a_symmetric_frustum():
     """The Intrinsics contract: a symmetric frustum renders with (W/2, H/2 - 1), not the image centre."""
     symmetric = PinholeCamera(640, 360, SMALL.fx * 2, SMALL.fy * 2, 320.0, 179.0)
-    P_sym = np.reshape(symmetric.projection_matrix(), (4, 4), order="F")
+    P_sym = np.reshape(projection_matrix(symmetric), (4, 4), order="F")
     assert P_sym[0, 2] == 0 and P_sym[1, 2] == 0
     with RCMSim(camera=symmetric, seed=0) as s:
         frame = s.render()
@@ -302,7 +303,7 @@ def test_frame_checks_its_arrays(frames):
     frame = frames["home"]
     with pytest.raises(InputError, match=r"Frame.depth must have shape \(720, 1280\) for this camera, got \(10, 10\)"):
         type(frame)(frame.rgb, np.zeros((10, 10)), frame.seg, frame.camera, frame.T_world_cam, frame.q)
-    with pytest.raises(InputError, match="Frame.camera must be a PinholeCamera"):
+    with pytest.raises(InputError, match="Frame.camera must be a Camera"):
         type(frame)(frame.rgb, frame.depth, frame.seg, None, frame.T_world_cam, frame.q)
 
 

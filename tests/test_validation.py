@@ -47,6 +47,8 @@ from rcm_edu import (
 )
 from rcm_edu.app import centre_pixel, css_to_pixel
 from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError, UnreachableError
+from rcm_edu.frustum import pinhole_from_projection, projection_matrix, view_matrix
+from rcm_edu.scene import cast_rays
 from rcm_edu.teleop import attach, camera_velocity, damping
 
 P = RCMParams()
@@ -169,10 +171,6 @@ CASES = [
     ("PinholeCamera.from_fov(fov)", "fov_deg", BAD_POSITIVE + [180.0],
      lambda w, x: PinholeCamera.from_fov(320, 240, x)),
     ("PinholeCamera.from_spec(spec)", "spec", BAD_OBJECT + [CAM], lambda w, x: PinholeCamera.from_spec(x)),
-    ("PinholeCamera.from_projection_matrix(projection)", "projection", ["x", None, [1j] * 16, [NAN] * 16, [0.0] * 9],
-     lambda w, x: PinholeCamera.from_projection_matrix(x, 640, 480)),
-    ("PinholeCamera.from_projection_matrix(width)", "width", BAD_SIZE,
-     lambda w, x: PinholeCamera.from_projection_matrix(CAM.projection_matrix(), x, 480)),
     ("PinholeCamera.pixel_to_image(u)", "u", ["x", None, True, [1j], [NAN], [1.0, 2.0, 3.0]],
      lambda w, x: CAM.pixel_to_image(x, [1.0, 2.0])),
     ("PinholeCamera.pixel_to_camera(depth)", "depth", ["x", None, 1j, NAN, 0.0, -0.1, [0.1, 0.2, 0.3]],
@@ -333,6 +331,17 @@ CASES = [
     ("Viewer.cell(height)", "height", BAD_INT + [0], lambda w, x: w["viewer"].cell(height=x)),
     ("Viewer.cell(static)", "static", [1, "yes"], lambda w, x: w["viewer"].cell(static=x)),
     ("Viewer.save_html(path)", "path", [None, 1, True], lambda w, x: w["viewer"].save_html(x)),
+    # --- the frustum glue (rcm_edu.frustum, was PinholeCamera's) and the exact scene caster (rcm_edu.scene)
+    ("pinhole_from_projection(projection)", "projection", ["x", None, [1j] * 16, [NAN] * 16, [0.0] * 9],
+     lambda w, x: pinhole_from_projection(x, 640, 480)),
+    ("pinhole_from_projection(width)", "width", BAD_SIZE,
+     lambda w, x: pinhole_from_projection(projection_matrix(CAM), x, 480)),
+    ("projection_matrix(camera)", "camera", BAD_OBJECT + [None, SMALL], lambda w, x: projection_matrix(x)),
+    ("view_matrix(T_world_cam)", "T_world_cam", BAD_POSE + [np.stack([np.eye(4)] * 2)], lambda w, x: view_matrix(x)),
+    ("cast_rays(scene)", "scene", BAD_OBJECT + [None], lambda w, x: cast_rays(x, [0.0, 0.0, 0.3], [0.0, 0.0, -1.0])),
+    ("cast_rays(origins)", "origins", BAD_VECTOR, lambda w, x: cast_rays(w["sim"].scene, x, [0.0, 0.0, -1.0])),
+    ("cast_rays(directions)", "directions", BAD_VECTOR + [[0.0, 0.0, 0.0], [[0.0, 0.0, 1.0]] * 3],
+     lambda w, x: cast_rays(w["sim"].scene, [[0.0, 0.0, 0.3]] * 2, x)),
 ]
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.
