@@ -72,7 +72,7 @@ class Scene:
 
 
 def _box_entry(box: Box, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """The ray parameter t >= 0 where each ray enters ``box`` (slab method, in the box's frame); inf if never."""
+    """The first ray parameter t >= 0 where each ray is in ``box`` (slab method, in the box's frame); inf if never."""
     T = box.pose
     o, d = (origins - T[:3, 3]) @ T[:3, :3], directions @ T[:3, :3]  # into the box frame: R^T (p - c)
     h = np.array(box.half_extents)
@@ -80,18 +80,19 @@ def _box_entry(box: Box, origins: np.ndarray, directions: np.ndarray) -> np.ndar
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t_a, t_b = (-h - o) / d, (h - o) / d
     t_in, t_out = np.minimum(t_a, t_b).max(axis=-1), np.maximum(t_a, t_b).min(axis=-1)
-    return np.where((t_in <= t_out) & (t_in >= 0), t_in, np.inf)
+    return np.where((t_in <= t_out) & (t_out > 0), np.maximum(t_in, 0.0), np.inf)
 
 
 def _sphere_entry(sphere: Sphere, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """The ray parameter t >= 0 where each ray enters ``sphere`` (the smaller root of the quadratic); inf if never."""
+    """The first ray parameter t >= 0 where each ray is in ``sphere`` (the quadratic's roots); inf if never."""
     oc = origins - np.array(sphere.center)
     a = np.sum(directions**2, axis=-1)
     b = 2 * np.sum(directions * oc, axis=-1)
     c = np.sum(oc**2, axis=-1) - sphere.radius**2
     disc = b * b - 4 * a * c
-    t = (-b - np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
-    return np.where((disc >= 0) & (t >= 0), t, np.inf)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t_in, t_out = (-b - root) / (2 * a), (-b + root) / (2 * a)
+    return np.where((disc >= 0) & (t_out > 0), np.maximum(t_in, 0.0), np.inf)
 
 
 def cast_rays(scene: Scene, origins, directions) -> tuple[np.ndarray, np.ndarray]:
@@ -105,10 +106,11 @@ def cast_rays(scene: Scene, origins, directions) -> tuple[np.ndarray, np.ndarray
     optical-frame z is 1. The point met is ``origin + t * direction``.
 
     Closed form, no renderer: a box is the intersection of three slabs in its own frame (the ray
-    is inside between the largest entry and the smallest exit), a sphere a quadratic in t. A ray
-    meets a solid where it enters it: one starting on a surface and heading in meets it at t = 0,
-    one starting inside does not meet that shape (as PyBullet's ``rayTest``); a ray lying in the
-    plane of a box face meets that face nowhere.
+    is inside between the largest entry and the smallest exit), a sphere a quadratic in t. The
+    shapes are solids: a ray meets one at the first t >= 0 where it is inside, so a ray starting
+    inside a shape, or on its surface and heading in, meets it at t = 0 (PyBullet's ``rayTest``
+    misses a shape it starts deep inside); one leaving a surface does not meet that shape, and a
+    ray lying in the plane of a box face meets that face nowhere.
 
     >>> scene = Scene(Box("table", (0.0, 0.0, -0.01), (0.4, 0.4, 0.01), TABLE_COLOUR), ())
     >>> index, t = cast_rays(scene, [0.0, 0.0, 0.3], [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])

@@ -272,9 +272,9 @@ class RCMSim:
         Returns ``(body id, world point)``: exact, from the scene's geometry
         (:func:`rcm_edu.scene.cast_rays`), not from PyBullet (its ``rayTest`` is off by about a
         millimetre on small boxes and spheres, ``notebooks/03_camera.ipynb``). The robot's links are
-        not part of the scene. A segment that starts on a surface and heads into the body meets it at
-        ``start``; one that starts inside a body does not meet that body, as with ``rayTest``; an
-        empty segment (``start == end``) meets nothing.
+        not part of the scene. A segment that starts inside a body, or on its surface heading in, meets
+        it at ``start`` (``rayTest`` misses a body it starts deep inside); one leaving a surface does
+        not meet that body; an empty segment (``start == end``) meets nothing.
         """
         a, b = as_vectors(start, "start", where="RCMSim.scene_hit"), as_vectors(end, "end", where="RCMSim.scene_hit")
         if a.shape != (3,) or b.shape != (3,):

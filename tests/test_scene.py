@@ -126,7 +126,7 @@ def test_a_ray_from_above_meets_the_table_top_where_the_plane_says(x, y, height,
     assert index == 0 and t == pytest.approx(height, rel=1e-12)
 
 
-def test_rays_heading_away_or_starting_inside_miss_a_shape_and_one_entering_from_its_surface_meets_it_at_0():
+def test_rays_heading_away_miss_a_shape_and_rays_starting_inside_or_entering_from_its_surface_meet_it_at_0():
     rng = np.random.default_rng(0)
     scene = default_scene(0)
     for shape in scene.shapes:
@@ -139,14 +139,14 @@ def test_rays_heading_away_or_starting_inside_miss_a_shape_and_one_entering_from
         away *= np.sign(np.sum(away * (origins - centre), axis=1, keepdims=True))
         index, t = cast_rays(Scene(shape, ()), origins, away)
         assert (index == -1).all() and np.isinf(t).all(), shape.name
-        # Inside (the signed distance says so), any direction: as PyBullet's rayTest, the ray does not meet the shape.
+        # Inside (the signed distance says so), any direction: the ray is in the solid at once, t = 0.
         half = shape.radius / 2 if isinstance(shape, Sphere) else np.array(shape.half_extents) / 2
         inside = centre + rng.uniform(-1, 1, (200, 3)) * half @ (np.eye(3) if isinstance(shape, Sphere)
                                                                 else shape.pose[:3, :3].T)
         assert (signed_distance(shape, inside) < 0).all()
-        index, _ = cast_rays(Scene(shape, ()), inside, rng.normal(size=(200, 3)))
-        assert (index == -1).all(), shape.name
-        # On the top of the shape, heading down into it: met at t = 0; heading up: missed.
+        index, t = cast_rays(Scene(shape, ()), inside, rng.normal(size=(200, 3)))
+        assert (index == 0).all() and (t == 0).all(), shape.name
+        # On the top of the shape, heading down into it: met at t = 0; heading up, out of it: missed.
         top = centre + [0.0, 0.0, shape.radius if isinstance(shape, Sphere) else shape.half_extents[2]]
         index, t = cast_rays(Scene(shape, ()), top, [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
         assert index.tolist() == [0, -1] and t[0] == 0.0, shape.name
