@@ -9,7 +9,7 @@ and the click pipeline.
 
 import numpy as np
 
-from rcm_edu.scene import cast_rays
+from rcm_edu.scene import Sphere, cast_rays
 
 
 def ray_hits(scene, origin, directions):
@@ -20,6 +20,16 @@ def ray_hits(scene, origin, directions):
     """
     index, t = cast_rays(scene, origin, directions)
     return t, index
+
+
+def signed_distance(shape, p):
+    """Distance (m) from points ``p`` (..., 3) to a scene shape's surface, < 0 inside: the usual box and sphere
+    signed distance functions, an oracle for casters that involves no ray."""
+    if isinstance(shape, Sphere):
+        return np.linalg.norm(p - shape.center, axis=-1) - shape.radius
+    T = shape.pose
+    q = np.abs((p - T[:3, 3]) @ T[:3, :3]) - shape.half_extents
+    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
 
 
 def exact_points(frame, scene, u, v):

@@ -9,6 +9,7 @@ import pybullet
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from oracles import signed_distance
 
 from rcm_edu import CameraSpec, InputError
 from rcm_edu.scene import TARGET_REGION, Box, Scene, Sphere, cast_rays, default_scene
@@ -56,15 +57,6 @@ def test_a_negative_number_of_targets_is_refused():
 
 TABLE = default_scene(0).table
 FAR_TABLE = Box("table", (0.0, 0.0, -10.0), (0.1, 0.1, 0.01), TABLE.rgba)  # out of the way of every ray below
-
-
-def signed_distance(shape, p):
-    """Distance (m) from points ``p`` (..., 3) to the shape's surface: < 0 inside (the usual box and sphere SDFs)."""
-    if isinstance(shape, Sphere):
-        return np.linalg.norm(p - shape.center, axis=-1) - shape.radius
-    T = shape.pose
-    q = np.abs((p - T[:3, 3]) @ T[:3, :3]) - shape.half_extents
-    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
 
 
 def unit(rng_vector):

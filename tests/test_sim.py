@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pybullet
 import pytest
-from oracles import exact_points, well_conditioned
+from oracles import exact_points, signed_distance, well_conditioned
 
 from rcm_edu import (
     CameraSpec,
@@ -403,3 +403,37 @@ def test_render_with_another_camera_sees_the_same_scene_at_its_resolution():
     np.testing.assert_array_equal(small.T_world_cam, full.T_world_cam)
     assert small.seg[45, 80] == full.seg[90, 160]
     assert abs(small.depth[45, 80] - full.depth[90, 160]) < 2e-3
+
+
+def test_scene_hit_is_the_first_surface_on_the_segment_exactly(small_sim):
+    """Segments from above onto the targets, many of them grazing edges: the point is on the named body's surface
+    (signed distance 0, where rayTest misses by up to centimetres at box edges) and nothing is met before it."""
+    sim = small_sim
+    rng = np.random.default_rng(11)
+    bodies = (sim.table_id, *sim.target_ids)
+    shapes = dict(zip(bodies, sim.scene.shapes, strict=True))
+    aims = np.array([t.center for t in sim.scene.targets])[rng.integers(0, len(sim.target_ids), 300)]
+    aims += rng.normal(0.0, 0.015, aims.shape)
+    starts = aims + rng.normal(0.0, 0.08, aims.shape) * [1, 1, 0] + [0.0, 0.0, 0.15]
+    met = 0
+    for a, b in zip(starts, aims + 0.5 * (aims - starts), strict=True):
+        hit = sim.scene_hit(a, b)
+        s = np.linspace(0.0, 1.0, 400)[:, None]
+        if hit is None:  # the whole segment is outside every shape (sampled)
+            assert min(signed_distance(shape, a + s * (b - a)).min() for shape in shapes.values()) > 0
+            continue
+        body, point = hit
+        met += 1
+        assert abs(signed_distance(shapes[body], point)) < 1e-12
+        before = a + s[:-1] * (point - a)
+        assert min(signed_distance(shape, before).min() for shape in shapes.values()) > 0
+    assert met > 250
+    # From inside a target the segment is in it at once (rayTest missed it); leaving a top face meets nothing.
+    box_id, box = sim.target_ids[0], sim.scene.targets[0]
+    centre, top = np.array(box.center), np.array(box.center) + [0.0, 0.0, box.half_extents[2]]
+    body, point = sim.scene_hit(centre, centre + [0.0, 0.0, 0.1])
+    assert body == box_id and np.array_equal(point, centre)
+    assert sim.scene_hit(top, top + [0.0, 0.0, 0.1]) is None
+    body, point = sim.scene_hit(top, top - [0.0, 0.0, 0.001])
+    assert body == box_id and np.array_equal(point, top)
+    assert sim.scene_hit(top, top) is None
