@@ -9,6 +9,7 @@ import pybullet
 from rcm_edu import PinholeCamera, RCMParams, RCMSim, ik, tip_position
 from rcm_edu.camera import depth_to_points
 from rcm_edu.frustum import projection_matrix, view_matrix
+from rcm_edu.scene import cast_rays
 
 from .harness import Row, accuracy_row, median_time, timing_row
 
@@ -69,6 +70,28 @@ def render_rows():
     return out
 
 
+def caster_rows(sim, frame):
+    """The exact scene caster on every 4th pixel's ray of a frame, against PyBullet's rayTestBatch on the same rays."""
+    cam = frame.camera
+    v, u = np.mgrid[0:cam.height:4, 0:cam.width:4].reshape(2, -1).astype(float)
+    origin = frame.T_world_cam[:3, 3]
+    rays = cam.pixel_to_camera(u, v, cam.far) @ frame.T_world_cam[:3, :3].T
+    batch = 16_000  # rayTestBatch's largest batch
+
+    def exact():
+        return cast_rays(sim.scene, origin, rays)
+
+    def ray_test():
+        return [pybullet.rayTestBatch([origin.tolist()] * len(rays[i:i + batch]), (origin + rays[i:i + batch]).tolist(),
+                                      collisionFilterMask=1, physicsClientId=sim.client)
+                for i in range(0, len(rays), batch)]
+
+    return [timing_row("camera", f"exact scene caster, {len(rays)} rays (cast_rays)", exact,
+                       "pybullet rayTestBatch, same rays", ray_test, unit_scale=1e3, unit="ms", repeat=5,
+                       note="boxes by slabs, the sphere by its quadratic, vectorised numpy; rayTest is off by up to "
+                            "~30 mm at box edges (notebook 03)")]
+
+
 def ik_rows(sim):
     rng = np.random.default_rng(1)
     n = 200
@@ -114,6 +137,6 @@ def ik_rows(sim):
 def rows():
     with RCMSim() as sim:
         frame = sim.render()
-        out = deprojection_rows(sim, frame)
+        out = deprojection_rows(sim, frame) + caster_rows(sim, frame)
         out += ik_rows(sim)
-    return out[:1] + render_rows() + out[1:]
+    return out[:2] + render_rows() + out[2:]
