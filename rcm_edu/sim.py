@@ -293,7 +293,13 @@ class RCMSim:
         """Render the eye-in-hand camera (TinyRenderer): colour, metric depth and body ids.
 
         ``camera`` renders another camera model from the same pose (e.g. a small live preview);
-        by default the sim's own :attr:`camera`, the one a click is measured on.
+        by default the sim's own :attr:`camera`, the one a click is measured on. The view and
+        projection matrices come from :mod:`rcm_edu.frustum`.
+
+        >>> with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90))) as sim:
+        ...     frame = sim.render()
+        >>> abs(float(frame.pixel_to_world(10, 45)[2])) < 1e-5  # a pixel on the table top, z = 0
+        True
         """
         instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", "RCMSim.render")
         cam = self.camera if camera is None else camera
