@@ -229,9 +229,10 @@ def test_linear_reading_of_the_buffer_fails_except_at_the_planes():
 def test_linearize_depth_cases_round_trip_through_the_projection_matrix():
     # Oracle independent of linearize_depth: OpenGL's projection of a point at depth z gives the buffer value.
     from rcm_edu import PinholeCamera
+    from rcm_edu.frustum import projection_matrix
 
     cam = PinholeCamera.from_spec()
-    P = np.reshape(cam.projection_matrix(), (4, 4), order="F")
+    P = np.reshape(projection_matrix(cam), (4, 4), order="F")
     for z in (0.02, 0.3, 1.7):
         clip = P @ np.array([0.0, 0.0, -z, 1.0])
         buffer = (clip[2] / clip[3] + 1) / 2

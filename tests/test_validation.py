@@ -561,7 +561,7 @@ def test_a_float_is_not_an_image_size():
 def test_objects_of_the_wrong_type_are_named(world):
     with pytest.raises(InputTypeError, match=r"ik: params must be a RCMParams, got str 'x'"):
         ik(TARGET, params="x")
-    with pytest.raises(InputTypeError, match=r"pixel_to_world: camera must be a PinholeCamera, got NoneType None"):
+    with pytest.raises(InputTypeError, match=r"pixel_to_world: camera must be a Camera, got NoneType None"):
         pixel_to_world(1, 2, 0.3, None, T_HOME)
     with pytest.raises(InputTypeError, match=r"Viewer: params must be a RCMParams, got str 'x'"):
         Viewer(params="x")
