@@ -13,9 +13,10 @@ import math
 import numpy as np
 import pybullet
 
-from rcm_edu import RCMParams, RCMSim, camera_pose
+from rcm_edu import RCMParams, RCMSim, camera_pose, jog
 from rcm_edu import teleop as tp
 from rcm_edu.camera import PinholeCamera
+from rcm_edu.pictures import jpeg
 
 from .harness import Row, accuracy_row, timing_row
 
@@ -28,28 +29,26 @@ def accuracy_rows() -> list[Row]:
     lim = P.limits
     angles, speed_errors = [], []
     with RCMSim(P, camera=PinholeCamera.from_spec(tp.PREVIEW)) as sim:
-        teleop = tp.Teleop(sim, preview=None)
+        stepper = jog.JogStepper(sim)
         n = 0
         while n < POSES:
             # Away from the vertical needle (damping on) and the table: where the tip should follow exactly.
             q0 = rng.uniform(lim[:, 0] + [0.2, 0.2, 0.05], lim[:, 1] - [0.2, 0.05, 0.05])
-            if np.cos(q0[1]) * q0[2] < tp.DAMPING_THRESHOLD or sim.params.l1 + q0[2] * np.sin(q0[1]) < 0.03:
+            if np.cos(q0[1]) * q0[2] < jog.DAMPING_THRESHOLD or sim.params.l1 + q0[2] * np.sin(q0[1]) < 0.03:
                 continue
             sim.reset(q0)
-            u = tp.limit_norm(rng.uniform(-1, 1, 3))
-            v = tp.camera_velocity(u, camera_pose(q0, P), teleop.speed)
-            teleop.command(v, teleop.tick)  # the first step: from rest, the servo's start-up included
+            u = jog.limit_norm(rng.uniform(-1, 1, 3))
+            v = jog.camera_velocity(u, camera_pose(q0, P), tp.DEFAULT_SPEED)
+            first = stepper.step(v, tp.TICK)  # the first step: from rest, the servo's start-up included
             before = sim.tip_position()
-            v2 = tp.camera_velocity(u, camera_pose(teleop.last.q_ref, P), teleop.speed)  # the second step's command
-            teleop.command(v2, teleop.tick)
-            if teleop.last.limited:  # a limit, the table or a target shortened the step: not a tracking error
+            v2 = jog.camera_velocity(u, camera_pose(first.q_ref, P), tp.DEFAULT_SPEED)  # the second step's command
+            if stepper.step(v2, tp.TICK).limited:  # a limit, the table or a target shortened it: not a tracking error
                 continue
             moved = sim.tip_position() - before
             angles.append(math.degrees(math.acos(np.clip(moved @ v2 / (np.linalg.norm(moved) * np.linalg.norm(v2)),
                                                          -1, 1))))
-            speed_errors.append(abs(np.linalg.norm(moved) / teleop.tick - np.linalg.norm(v2)))
+            speed_errors.append(abs(np.linalg.norm(moved) / tp.TICK - np.linalg.norm(v2)))
             n += 1
-        teleop.close()
     group = "teleop: one 50 ms jog step"
     return [
         accuracy_row(group, "tip direction against the commanded one", angles, unit_scale=1.0, unit="deg",
@@ -61,24 +60,26 @@ def accuracy_rows() -> list[Row]:
 
 def timing_rows() -> list[Row]:
     with RCMSim(P, camera=PinholeCamera.from_spec(tp.PREVIEW)) as sim:
-        teleop = tp.Teleop(sim, preview=tp.PREVIEW)
+        stepper = jog.JogStepper(sim)
         v = np.array([0.0, 0.01, 0.0])
         sign = [1.0]
 
         def jog_step():
             sign[0] = -sign[0]  # back and forth: stays in the workspace
-            teleop.command(sign[0] * v, teleop.tick)
+            stepper.step(sign[0] * v, tp.TICK)
 
         def bare():
-            for _ in range(int(round(teleop.tick / 1e-3))):
+            for _ in range(int(round(tp.TICK / 1e-3))):
                 pybullet.stepSimulation(physicsClientId=sim.client)
+
+        def preview():  # what the teleop's preview does after every step
+            return jpeg(sim.render(tp.PREVIEW).rgb, quality=85)
 
         rows = [timing_row("teleop: loop", "one jog step (resolved rate + 50 physics steps, 50 ms simulated)",
                            jog_step, "50 bare stepSimulation calls", bare, unit_scale=1e3, unit="ms", repeat=15,
                            number=5, note="the live loop's budget is 50 ms of wall time per step")]
-        rows.append(timing_row("teleop: loop", "preview render (320x180 TinyRenderer + JPEG)", teleop._render_preview,
+        rows.append(timing_row("teleop: loop", "preview render (320x180 TinyRenderer + JPEG)", preview,
                                "one jog step", jog_step, unit_scale=1e3, unit="ms", repeat=7, number=3))
-        teleop.close()
     return rows
 
 

@@ -9,7 +9,6 @@ and camera link frames (the URDF, not the Jacobian), the pinhole projection of
 import asyncio
 import math
 import selectors
-import time
 import types
 
 import numpy as np
@@ -19,6 +18,7 @@ from ipywidgets.widgets.widget_controller import Axis, Button
 from oracles import arc_about_the_z_axis
 
 import rcm_edu
+from rcm_edu import jog
 from rcm_edu import teleop as tp
 from rcm_edu.camera import PinholeCamera, world_to_pixel
 from rcm_edu.errors import InputError
@@ -57,13 +57,44 @@ def set_button(ctrl, i, value):
     ctrl.buttons[i].set_trait("pressed", value > 0.5)
 
 
-def jog(teleop, steps):
+def loop_tips(teleop, steps):
     """Run the loop ``steps`` times; return the tips (PyBullet's tip link) before and after each."""
     tips = [teleop.sim.tip_position()]
     for _ in range(steps):
         teleop.step()
         tips.append(teleop.sim.tip_position())
     return np.array(tips)
+
+
+class VirtualClockLoop(asyncio.SelectorEventLoop):
+    """An asyncio loop on a virtual wall clock (:attr:`now`, s): waiting for a timer takes no real time, and
+    code that should take wall time (a slow render) advances :attr:`now` itself."""
+
+    def __init__(self):
+        self.now = 0.0
+        loop = self
+
+        class Selector(selectors.DefaultSelector):
+            def select(self, timeout=None):
+                if timeout is None:
+                    raise RuntimeError("the scenario waits for nothing scheduled: it would never end")
+                loop.now += max(timeout, 0.0)  # idle until the next timer: jump to it
+                return super().select(0)
+
+        super().__init__(Selector())
+
+    def time(self) -> float:
+        return self.now
+
+    def run_scenario(self, scenario, *closables, timeout: float = 60.0) -> None:
+        """Run the coroutine ``scenario`` to its end (at most ``timeout`` virtual s), then close this loop and
+        ``closables``."""
+        try:
+            self.run_until_complete(asyncio.wait_for(scenario, timeout=timeout))
+        finally:
+            self.close()
+            for thing in closables:
+                thing.close()
 
 
 def angle_deg(a, b):
@@ -88,11 +119,11 @@ def test_each_stick_moves_the_tip_along_the_camera_axis_within_5_degrees_and_the
     ctrl = connect(teleop)
     T_cam = teleop.sim.camera_pose()  # PyBullet's camera link: the optical frame as rendered
     push(ctrl)
-    tips = jog(teleop, 6)
+    tips = loop_tips(teleop, 6)
     moved = tips[-1] - tips[0]
     assert angle_deg(moved, sign * T_cam[:3, axis]) < 5.0, what
     speeds = np.linalg.norm(np.diff(tips, axis=0), axis=1) / teleop.tick
-    assert speeds.max() <= tp.SPEED_LIMIT
+    assert speeds.max() <= jog.SPEED_LIMIT
     assert speeds[1:].min() > 0.95 * teleop.speed and speeds.max() < 1.01 * teleop.speed
     if axis < 2:  # the tip moves the way the stick points in the image it was seen in
         du, dv = world_to_pixel(tips[-1], CAMERA, T_cam) - world_to_pixel(tips[0], CAMERA, T_cam)
@@ -105,7 +136,7 @@ def test_a_diagonal_is_no_faster_than_full_deflection(teleop):
     set_axis(ctrl, 0, 1.0)
     set_axis(ctrl, 1, -1.0)
     set_button(ctrl, 7, 1.0)
-    tips = jog(teleop, 4)
+    tips = loop_tips(teleop, 4)
     assert np.linalg.norm(np.diff(tips, axis=0), axis=1).max() / teleop.tick < 1.01 * teleop.speed
 
 
@@ -120,16 +151,16 @@ def test_the_dead_zone_holds_the_robot_still_and_beyond_it_the_tip_moves(teleop)
         np.testing.assert_array_equal(teleop.sim.q, q0)
     set_axis(ctrl, 0, 0.3)
     set_axis(ctrl, 1, 0.0)
-    tips = jog(teleop, 2)
+    tips = loop_tips(teleop, 2)
     speed = np.linalg.norm(tips[-1] - tips[-2]) / teleop.tick
-    want = teleop.speed * (0.3 - tp.DEAD_ZONE) / (1 - tp.DEAD_ZONE)  # the rescaled deflection
+    want = teleop.speed * (0.3 - jog.DEAD_ZONE) / (1 - jog.DEAD_ZONE)  # the rescaled deflection
     assert speed == pytest.approx(want, rel=0.01)
 
 
 def test_a_disconnect_mid_motion_stops_the_robot_without_a_jump(teleop):
     ctrl = connect(teleop)
     set_axis(ctrl, 0, 1.0)
-    tips = jog(teleop, 3)
+    tips = loop_tips(teleop, 3)
     ctrl.set_trait("connected", False)
     assert teleop.step() is False  # the stopping segment, then idle
     stopped = teleop.sim.tip_position()
@@ -146,7 +177,7 @@ def test_bad_axis_values_are_cleaned_not_raised(teleop, value):
     ctrl = connect(teleop)
     # The Axis trait refuses values outside [-1, 1]; store it the way a front end that sends one would.
     ctrl.axes[0]._trait_values["value"] = value
-    tips = jog(teleop, 3)
+    tips = loop_tips(teleop, 3)
     speed = np.linalg.norm(np.diff(tips, axis=0), axis=1).max() / teleop.tick
     if math.isnan(value):
         assert speed == 0.0
@@ -156,12 +187,12 @@ def test_bad_axis_values_are_cleaned_not_raised(teleop, value):
     q = teleop.sim.q
     assert np.all(np.isfinite(q))
     teleop.params.check_q(q, tol=1e-6)
-    assert tp.gamepad_input([None, "x"], [float("nan")] * 8).tolist() == [0.0, 0.0, 0.0]
+    assert jog.gamepad_input([None, "x"], [float("nan")] * 8).tolist() == [0.0, 0.0, 0.0]
 
 
 def test_limits_hold_and_the_note_names_the_joint(sim, teleop):
     ctrl = connect(teleop)
-    teleop._set_mode("joints")
+    teleop.mode = "joints"
     cases = [  # start pose, axis or button, value, joint, side
         ([0.0, -1.45, 0.2], ("axis", 1), 1.0, "theta2", "lower"),  # stick down tilts toward the vertical
         ([0.0, -0.20, 0.2], ("axis", 1), -1.0, "theta2", "upper"),
@@ -188,7 +219,7 @@ def test_the_tip_stays_above_the_table(sim, teleop):
     set_button(ctrl, 7, 1.0)  # insert, straight into the table
     for _ in range(10):
         teleop.step()
-        assert sim.tip_position()[2] > tp.TABLE_CLEARANCE - 1e-6
+        assert sim.tip_position()[2] > jog.TABLE_CLEARANCE - 1e-6
     assert "the table" in teleop.note
 
 
@@ -199,15 +230,15 @@ def test_commands_at_the_singular_pose_stay_finite_and_slow(sim, teleop):
         q = teleop.command(v, 0.05)
         assert np.all(np.isfinite(q))
         sim.params.check_q(q, tol=1e-6)
-        assert np.all(np.abs(q - q0) <= np.array(tp.JOINT_RATE_LIMITS) * 0.05 + 1e-6)
-        assert teleop.last.damping == pytest.approx(tp.MAX_DAMPING, rel=0.05)
+        assert np.all(np.abs(q - q0) <= np.array(jog.JOINT_RATE_LIMITS) * 0.05 + 1e-6)
+        assert teleop.last.damping == pytest.approx(jog.MAX_DAMPING, rel=0.05)
     # Damped least squares against the SVD form sum_i s_i / (s_i^2 + l^2) (u_i . v) v_i.
     J = rcm_edu.jacobian([0.4, -math.pi / 2 + 0.05, 0.2])
     U, S, Vt = np.linalg.svd(J)
-    lam = tp.damping(S[-1])
+    lam = jog.damping(S[-1])
     v = np.array([0.01, -0.02, 0.005])
-    np.testing.assert_allclose(tp.damped_rate(J, v), Vt.T @ (S / (S**2 + lam**2) * (U.T @ v)), atol=1e-12)
-    assert 0 < lam < tp.MAX_DAMPING
+    np.testing.assert_allclose(jog.damped_rate(J, v), Vt.T @ (S / (S**2 + lam**2) * (U.T @ v)), atol=1e-12)
+    assert 0 < lam < jog.MAX_DAMPING
 
 
 def test_the_remote_centre_holds_along_a_jog_in_fk_and_in_pybullet(sim, teleop):
@@ -228,7 +259,7 @@ def test_the_remote_centre_holds_along_a_jog_in_fk_and_in_pybullet(sim, teleop):
 
 def test_joint_mode_moves_one_joint_per_input_with_the_same_signs(sim, teleop):
     ctrl = connect(teleop)
-    teleop._set_mode("joints")
+    teleop.mode = "joints"
     for push, joint, sign in [(lambda: set_axis(ctrl, 0, 1.0), 0, -1), (lambda: set_axis(ctrl, 1, -1.0), 1, +1),
                               (lambda: set_button(ctrl, 7, 1.0), 2, +1)]:
         q0 = sim.q
@@ -245,24 +276,32 @@ def test_joint_mode_moves_one_joint_per_input_with_the_same_signs(sim, teleop):
         teleop.step()
 
 
-def test_keys_and_on_screen_buttons_use_the_same_command(sim, teleop):
+def test_keys_and_on_screen_buttons_use_the_same_command(sim, teleop, monkeypatch):
+    now = [100.0]  # the wall clock the teleop reads (no event loop runs here), s
+    monkeypatch.setattr(tp, "time", types.SimpleNamespace(monotonic=lambda: now[0]))
     T_cam = sim.camera_pose()
-    teleop._on_key({"type": "keydown", "key": "ArrowRight"})
-    tips = jog(teleop, 3)
+    teleop.press("ArrowRight")
+    tips = loop_tips(teleop, 3)
     assert angle_deg(tips[-1] - tips[0], T_cam[:3, 0]) < 5.0
-    teleop._on_key({"type": "keyup", "key": "ArrowRight"})
+    teleop.release("ArrowRight")
     assert teleop.step() is False
-    teleop._on_key({"type": "keydown", "key": "ArrowUp"})
-    teleop._on_key({"type": "mouseleave"})  # the pointer left the key pad: keys are released
+    teleop.press("ArrowUp")
+    np.testing.assert_array_equal(teleop.input(), tp.KEYMAP["ArrowUp"])
+    teleop.release()  # the pointer left the key pad: every key is released
     assert not teleop.input().any()
-    teleop._keys["ArrowDown"] = time.monotonic() - 2 * tp.KEY_TIMEOUT  # a keyup that never came
-    assert not teleop.input().any()
+    teleop.press("ArrowDown")  # and its keyup never comes
+    now[0] += 0.9 * tp.KEY_TIMEOUT
+    np.testing.assert_array_equal(teleop.input(), tp.KEYMAP["ArrowDown"])  # held: within the timeout
+    now[0] += 0.2 * tp.KEY_TIMEOUT
+    assert not teleop.input().any()  # no keydown (auto-repeat) for longer than KEY_TIMEOUT: released
+    teleop.press("x")  # not a jog key: ignored
+    assert not teleop.input().any() and not teleop.running
     q0 = sim.q
     down = teleop.buttons.children[3]
     assert down.description == "\u2193"
     down.click()  # one nudge: NUDGE_TIME of jogging toward the image's bottom
     T_cam = sim.camera_pose()
-    tips = jog(teleop, int(round(tp.NUDGE_TIME / teleop.tick)) + 2)
+    tips = loop_tips(teleop, int(round(tp.NUDGE_TIME / teleop.tick)) + 2)
     assert angle_deg(tips[-1] - tips[0], T_cam[:3, 1]) < 5.0
     assert np.linalg.norm(tips[-1] - tips[0]) == pytest.approx(teleop.speed * tp.NUDGE_TIME, rel=0.03)
     assert not np.allclose(sim.q, q0)
@@ -279,11 +318,14 @@ def test_home_button_and_key_bring_the_robot_home_and_a_stick_cancels_it(sim, te
         assert steps < 200
     np.testing.assert_allclose(sim.q, sim.params.home, atol=1e-5)
     sim.reset([0.8, -0.6, 0.3])
-    teleop._on_key({"type": "keydown", "key": "h"})
+    teleop.press("h")
+    assert teleop.stepper.homing
     teleop.step()
     set_axis(ctrl, 0, 1.0)
-    teleop.step()
-    assert teleop._plan is None  # the stick took over
+    T_cam = sim.camera_pose()
+    tips = loop_tips(teleop, 3)
+    assert not teleop.stepper.homing  # the stick took over: the tip moves toward the image's right
+    assert angle_deg(tips[-1] - tips[1], T_cam[:3, 0]) < 5.0
     q = teleop.home()
     np.testing.assert_allclose(q, sim.params.home, atol=1e-5)
 
@@ -302,34 +344,45 @@ def test_command_rejects_bad_arguments_and_limits_speed(sim, teleop):
             tips.append(sim.tip_position())
             assert "speed limited" in teleop.note
     speeds = np.linalg.norm(np.diff(tips, axis=0), axis=1) / 0.05
-    assert speeds.max() <= tp.SPEED_LIMIT and speeds.min() > 0.95 * tp.SPEED_LIMIT
+    assert speeds.max() <= jog.SPEED_LIMIT and speeds.min() > 0.95 * jog.SPEED_LIMIT
     sim.reset([0.0, -0.3, 0.44])  # joint mode at full deflection, far out: theta2 alone would be 110 mm/s
     tips = [sim.tip_position()]
     for _ in range(3):
         teleop.command_joints(np.array(tp.JOINT_SPEEDS) * [1, 1, -1], 0.05)
         tips.append(sim.tip_position())
-    assert (np.linalg.norm(np.diff(tips, axis=0), axis=1) / 0.05).max() <= tp.SPEED_LIMIT
+    assert (np.linalg.norm(np.diff(tips, axis=0), axis=1) / 0.05).max() <= jog.SPEED_LIMIT
 
 
 def test_the_loop_runs_on_the_event_loop_while_a_stick_is_held_and_ends_on_disconnect(sim):
+    """One stick message starts the loop task, which then steps once a tick (of the virtual clock) with no more
+    messages; a disconnect stops the robot and ends the task."""
     teleop = rcm_edu.Teleop(sim, preview=None, tick=0.02)
+    loop = VirtualClockLoop()
+    steps = []  # (virtual time, tip) after each step that moved the robot
+    teleop.on_motion(lambda t: steps.append((loop.time(), sim.tip_position())))
+    seen = {}
 
     async def scenario():
         ctrl = connect(teleop)
-        t0 = sim.tip_position()
+        start = sim.tip_position()
         set_axis(ctrl, 0, 1.0)  # one message; the loop keeps moving with no more of them
-        await asyncio.sleep(0.3)
-        moving = teleop._task is not None and not teleop._task.done()
-        travelled = np.linalg.norm(sim.tip_position() - t0)
+        seen["started"] = teleop.running
+        while len(steps) < 10:
+            await asyncio.sleep(teleop.tick)
+        seen["running"], seen["travelled"] = teleop.running, np.linalg.norm(sim.tip_position() - start)
         ctrl.set_trait("connected", False)
-        await asyncio.sleep(0.2)
-        return moving, travelled, teleop._task.done()
+        while teleop.running:
+            await asyncio.sleep(teleop.tick)
 
-    moving, travelled, done = asyncio.run(scenario())
-    assert moving and done
-    assert travelled > 5 * teleop.tick * teleop.speed  # several ticks of motion from one message
+    loop.run_scenario(scenario())
+    assert seen["started"] and seen["running"] and not teleop.running
+    times = np.array([t for t, _ in steps])
+    np.testing.assert_allclose(np.diff(times), teleop.tick, atol=1e-9)  # one step a tick, the stop included
+    assert seen["travelled"] > 8 * teleop.tick * teleop.speed  # ten ticks of motion from one message
+    tips = np.array([tip for _, tip in steps])
+    assert np.linalg.norm(tips[-1] - tips[-2]) < 1e-5  # the last step, after the disconnect, stopped the robot
     q = sim.q
-    teleop.step()
+    assert teleop.step() is False
     np.testing.assert_array_equal(sim.q, q)
     teleop.close()
 
@@ -398,33 +451,37 @@ def test_attached_to_an_app_a_click_cancels_jogging_and_the_image_follows(sim):
     teleop = tp.attach(app, tick=0.02)
     assert app.widget.children[-1] is teleop.panel
 
+    loop = VirtualClockLoop()
+    seen = {}
+
     async def scenario():
         ctrl = connect(teleop)
         set_axis(ctrl, 0, 1.0)  # jogging
-        await asyncio.sleep(0.15)
-        assert teleop._task is not None and not teleop._task.done()
+        await asyncio.sleep(5 * teleop.tick)
+        seen["jogging"], seen["q_jogged"] = teleop.running, sim.q
         app.busy = True  # a click starts its motion: the next step moves nothing and the loop ends
-        await asyncio.sleep(0.1)
-        ended = teleop._task.done()
-        q_paused = sim.q
-        await asyncio.sleep(0.1)
+        await asyncio.sleep(teleop.tick)
+        seen["ended"], seen["q_paused"] = not teleop.running, sim.q
+        await asyncio.sleep(5 * teleop.tick)
         app.busy = False  # the click's motion has ended; the stick is still held
-        await asyncio.sleep(0.15)
-        return ended, q_paused, sim.q
+        await asyncio.sleep(5 * teleop.tick)
+        seen["running_after"], seen["q_after"] = teleop.running, sim.q
 
-    ended, q_paused, q_after = asyncio.run(scenario())
-    assert ended
-    np.testing.assert_array_equal(q_after, q_paused)  # no motion by itself after the click
+    loop.run_scenario(scenario())
+    assert seen["jogging"] and not np.allclose(seen["q_jogged"], sim.params.home)
+    assert seen["ended"] and not seen["running_after"]
+    q_paused = seen["q_paused"]
+    np.testing.assert_array_equal(seen["q_after"], q_paused)  # no motion by itself after the click
     assert "jogging paused: the needle is moving to a click" in teleop.status.value
     assert len(app.frames) >= 1
     ctrl = teleop.controller
     for jitter in (1.0, 0.97, 0.99):  # the stick, still held, jitters: each new value wakes the loop
         set_axis(ctrl, 0, jitter)
         teleop.step()
-    teleop._on_key({"type": "keydown", "key": "ArrowUp", "repeat": True})  # and a key's auto-repeat
+    teleop.press("ArrowUp", repeat=True)  # and a key's auto-repeat
     teleop.step()
     np.testing.assert_array_equal(sim.q, q_paused)  # none of it resumes the jog: as attach() documents
-    teleop._on_key({"type": "keyup", "key": "ArrowUp"})
+    teleop.release("ArrowUp")
     set_axis(ctrl, 0, 0.0)
     teleop.step()  # released once ...
     set_axis(ctrl, 0, 1.0)
@@ -451,11 +508,14 @@ def test_inside_the_click_app_a_click_cancels_jogging_and_reaches_its_target():
     teleop = tp.attach(app, tick=0.02)
     assert app.widget.children[-1] is teleop.panel
 
+    loop = VirtualClockLoop()
+    seen = {}
+
     async def scenario():
         ctrl = connect(teleop)
         set_axis(ctrl, 1, -0.5)  # jog toward the image's top
-        await asyncio.sleep(0.15)
-        assert teleop.moving and not np.allclose(app.sim.q, app.sim.params.home)
+        await asyncio.sleep(5 * teleop.tick)
+        assert teleop.moving and teleop.running and not np.allclose(app.sim.q, app.sim.params.home)
         frame = app.frame  # the frame on screen, re-rendered while jogging
         assert frame.q[1] != app.sim.params.home[1]
         for body in app.sim.target_ids:
@@ -467,15 +527,16 @@ def test_inside_the_click_app_a_click_cancels_jogging_and_reaches_its_target():
         cam = frame.camera
         click = {"type": "click", "clientX": u + 0.5, "clientY": v + 0.5, "boundingRectLeft": 0.0,
                  "boundingRectTop": 0.0, "boundingRectWidth": cam.width, "boundingRectHeight": cam.height}
-        result = await app.handle_event(click)  # the stick is still held
-        q_after = app.sim.q
-        await asyncio.sleep(0.15)
-        return result, q_after, teleop._task.done()
+        seen["result"] = await app.handle_event(click)  # the stick is still held
+        seen["q_after"], seen["ended"] = app.sim.q, not teleop.running
+        await asyncio.sleep(5 * teleop.tick)
+        seen["running_later"] = teleop.running
 
-    result, q_after, loop_ended = asyncio.run(scenario())
+    loop.run_scenario(scenario())
+    result = seen["result"]
     assert result.ok and result.error < CLICK_TOLERANCE, result.message
-    assert loop_ended  # the jog gave way to the click and did not come back by itself
-    np.testing.assert_array_equal(app.sim.q, q_after)
+    assert seen["ended"] and not seen["running_later"]  # the jog gave way to the click and did not come back
+    np.testing.assert_array_equal(app.sim.q, seen["q_after"])
     assert "jogging paused" in teleop.note
     teleop.close()
     app.close()
@@ -504,7 +565,7 @@ def test_inside_the_click_app_jogging_stops_at_a_target_and_never_drives_the_nee
         for _ in range(10):  # 20 mm/s straight down for 0.5 s: 10 mm into the box without the check
             teleop.command([0.0, 0.0, -0.02], 0.05)
             assert penetration(box, sim.link_pose(sim.tip_link)[:3, 3]) < 1e-3
-        assert teleop.note == f"the red box ({1e3 * tp.SCENE_CLEARANCE:.0f} mm clearance)"
+        assert teleop.note == f"the red box ({1e3 * jog.SCENE_CLEARANCE:.0f} mm clearance)"
         teleop.command([0.0, 0.0, 0.02], 0.25)  # away from the box: free
         up = sim.link_pose(sim.tip_link)[:3, 3]
         assert up[2] - tip[2] > 4e-3 and teleop.note == ""
@@ -615,37 +676,6 @@ def test_a_jog_that_retracts_d_just_past_its_limit_reads_as_at_it_and_the_next_m
         teleop.close()
 
 
-class VirtualClockLoop(asyncio.SelectorEventLoop):
-    """An asyncio loop on a virtual wall clock (:attr:`now`, s): waiting for a timer takes no real time, and
-    code that should take wall time (a slow render) advances :attr:`now` itself."""
-
-    def __init__(self):
-        self.now = 0.0
-        loop = self
-
-        class Selector(selectors.DefaultSelector):
-            def select(self, timeout=None):
-                if timeout is None:
-                    raise RuntimeError("the scenario waits for nothing scheduled: it would never end")
-                loop.now += max(timeout, 0.0)  # idle until the next timer: jump to it
-                return super().select(0)
-
-        super().__init__(Selector())
-
-    def time(self) -> float:
-        return self.now
-
-    def run_scenario(self, scenario, *closables, timeout: float = 60.0) -> None:
-        """Run the coroutine ``scenario`` to its end (at most ``timeout`` virtual s), then close this loop and
-        ``closables``."""
-        try:
-            self.run_until_complete(asyncio.wait_for(scenario, timeout=timeout))
-        finally:
-            self.close()
-            for thing in closables:
-                thing.close()
-
-
 def button(teleop, label):
     return next(b for b in teleop.buttons.children if b.description == label)
 
@@ -720,8 +750,8 @@ def test_a_key_held_inside_a_slow_app_jogs_about_as_long_as_it_is_held(sim, monk
 
     async def scenario():
         for k in range(int(hold / repeat)):
-            loop.call_at(k * repeat, teleop._on_key, {"type": "keydown", "key": "ArrowRight"})
-        loop.call_at(hold, teleop._on_key, {"type": "keyup", "key": "ArrowRight"})
+            loop.call_at(k * repeat, teleop.press, "ArrowRight", k > 0)  # then the browser's auto-repeat
+        loop.call_at(hold, teleop.release, "ArrowRight")
         await asyncio.sleep(hold + 0.1)
         while teleop.moving:
             await asyncio.sleep(0.05)
@@ -740,13 +770,13 @@ def test_after_a_click_in_the_app_a_button_or_a_key_pressed_anew_jogs_at_once(si
     a button click jogs its NUDGE_TIME (it moved nothing before), a key pressed anew moves the tip."""
     app = StandInApp(sim)
     teleop = tp.attach(app)
-    teleop._on_key({"type": "keydown", "key": "ArrowLeft"})  # held through the click's motion
+    teleop.press("ArrowLeft")  # held through the click's motion
     app.busy = True
     assert teleop.step() is False and "jogging paused" in teleop.note
     app.busy = False
-    teleop._on_key({"type": "keydown", "key": "ArrowLeft", "repeat": True})
+    teleop.press("ArrowLeft", repeat=True)
     assert teleop.step() is False  # its auto-repeat does not resume the jog
-    teleop._on_key({"type": "keyup", "key": "ArrowLeft"})
+    teleop.release("ArrowLeft")
     tips = [sim.tip_position()]
     button(teleop, "\u2192").click()
     while teleop.step():
@@ -758,7 +788,7 @@ def test_after_a_click_in_the_app_a_button_or_a_key_pressed_anew_jogs_at_once(si
     teleop.step()
     app.busy = False
     before = sim.tip_position()
-    teleop._on_key({"type": "keydown", "key": "ArrowRight"})  # a new press
+    teleop.press("ArrowRight")  # a new press
     assert teleop.step() is True
     assert np.linalg.norm(sim.tip_position() - before) > 0.5 * teleop.tick * teleop.speed
     teleop.close()

@@ -333,13 +333,33 @@ CASES = [
     ("Viewer.cell(height)", "height", BAD_INT + [0], lambda w, x: w["viewer"].cell(height=x)),
     ("Viewer.cell(static)", "static", [1, "yes"], lambda w, x: w["viewer"].cell(static=x)),
     ("Viewer.save_html(path)", "path", [None, 1, True], lambda w, x: w["viewer"].save_html(x)),
+    # --- Teleop's seams and rcm_edu.jog (issue 15): the stepper is the world's teleop's
+    ("Teleop.follow(getter)", "getter", ["x", 1, None, lambda: "x"], lambda w, x: w["teleop"].follow(x)),
+    ("Teleop.mode", "mode", ["x", "Tip", 1, None, True], lambda w, x: setattr(w["teleop"], "mode", x)),
+    ("Teleop.press(key)", "key", [1, None, True, b"w", ["w"]], lambda w, x: w["teleop"].press(x)),
+    ("Teleop.press(repeat)", "repeat", [1, "yes", None], lambda w, x: w["teleop"].press("x", x)),
+    ("Teleop.release(key)", "key", [1, True, b"w", ["w"]], lambda w, x: w["teleop"].release(x)),
+    ("JogStepper(sim)", "sim", BAD_OBJECT + [None], lambda w, x: rcm_edu.jog.JogStepper(x)),
+    ("JogStepper(servo)", "servo", ["x", 1, True], lambda w, x: rcm_edu.jog.JogStepper(w["sim"], servo=x)),
+    ("JogStepper(blocked)", "blocked", ["x", 1, True], lambda w, x: rcm_edu.jog.JogStepper(w["sim"], blocked=x)),
+    ("JogStepper.step(v_tip)", "v_tip", BAD_VECTOR, lambda w, x: w["teleop"].stepper.step(x, 0.05)),
+    ("JogStepper.step(dt)", "dt", BAD_POSITIVE + [2.0, 1e-4], lambda w, x: w["teleop"].stepper.step([0.0] * 3, x)),
+    ("JogStepper.step_joints(qd)", "qd", BAD_VECTOR, lambda w, x: w["teleop"].stepper.step_joints(x, 0.05)),
+    ("JogStepper.step_joints(dt)", "dt", BAD_POSITIVE + [2.0],
+     lambda w, x: w["teleop"].stepper.step_joints([0.0] * 3, x)),
+    ("JogStepper.play_home(dt)", "dt", BAD_POSITIVE + [2.0], lambda w, x: w["teleop"].stepper.play_home(x)),
+    ("JogStepper.home(dt)", "dt", BAD_POSITIVE + [2.0], lambda w, x: w["teleop"].stepper.home(x)),
+    ("JogStepper.follow(getter)", "getter", ["x", 1, None, lambda: "x"], lambda w, x: w["teleop"].stepper.follow(x)),
+    ("JogStepper.sim", "sim", BAD_OBJECT + [None], lambda w, x: setattr(w["teleop"].stepper, "sim", x)),
+    ("check_dt(dt)", "dt", BAD_POSITIVE + [2.0, 1e-4], lambda w, x: rcm_edu.jog.check_dt(x, "check_dt")),
 ]
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.
 NO_ARGUMENT = {
     # click's (u, v) are refused as results: see below
     "ClickApp": {"click", "home", "refresh", "close", "busy", "look_from_home", "home_view"},
-    "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving"},
+    "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving", "params", "running", "start_home"},
+    "JogStepper": {"reference", "pause_reason", "plan_home", "homing", "cancel_home", "params"},
     "RCMSim": {"tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
                "model", "client"},
     "RobotModel": {"close", "closed", "client"},
