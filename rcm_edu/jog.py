@@ -78,6 +78,8 @@ TABLE_CLEARANCE = 0.005
 #: :meth:`rcm_edu.RCMSim.scene_hit` is approximate to about a millimetre on small shapes
 #: (``notebooks/03_camera.ipynb``).
 SCENE_CLEARANCE = 0.001
+#: A step whose every joint moves less than this (rad or m) moved nothing: refused if it was asked to move.
+MOVED_NOTHING = 1e-9
 #: When the measured pose and the integrated reference differ by more than this (rad or m),
 #: the reference restarts from the measured pose (something else moved the robot, or it touches).
 RESYNC_TOLERANCE = 1e-3
@@ -287,9 +289,9 @@ class JogResult:
     Attributes
     ----------
     ok : bool
-        False when the step was asked to move and moved nothing: every joint rate was limited to zero
-        (a joint at its limit, the table, a target in the way) or another motion owns the robot
-        (:attr:`JogStepper.blocked`). A zero command is not refused.
+        False when the step was asked to move and moved nothing (no joint by more than
+        :data:`MOVED_NOTHING`): a joint at its limit, the table, a target in the way, or another motion
+        owns the robot (:attr:`JogStepper.blocked`). A zero command is not refused.
     message : str
         The limits met, joined by "; " (``"theta2 stopped at its lower limit -90.0 deg"``, ``"the red box
         (1 mm clearance)"``, ``"speed limited to 50 mm/s"``), or ``"jogging paused: <reason>"``; "" when
@@ -496,7 +498,7 @@ class JogStepper:
             limited.append(f"the {obstacle} ({1e3 * SCENE_CLEARANCE:.0f} mm clearance)")
         self.sim.run(RateSegment(q_ref.copy(), qd.copy(), dt), self.servo, hold=0.0)
         self._q_ref = q_end
-        ok = not asked or bool(np.any(qd != 0.0))
+        ok = not asked or bool(np.any(np.abs(qd) * dt > MOVED_NOTHING))
         return JogResult(ok, "; ".join(limited), self.sim.q, q_end.copy(), qd, lam, tuple(limited))
 
     def _scene_share(self, q_ref, q_end) -> tuple[float, str]:

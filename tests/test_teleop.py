@@ -15,7 +15,7 @@ import numpy as np
 import pybullet
 import pytest
 from ipywidgets.widgets.widget_controller import Axis, Button
-from oracles import arc_about_the_z_axis
+from oracles import arc_about_the_z_axis, ray_hits
 
 import rcm_edu
 from rcm_edu import jog
@@ -828,3 +828,134 @@ def test_after_a_click_in_the_app_a_button_jogs_at_once_but_a_stick_held_through
     assert teleop.step() is True  # ... and pushed again: jogs
     assert not np.array_equal(sim.q, q_nudged)
     teleop.close()
+
+
+# --- the stepper alone (rcm_edu.jog): no widgets, oracles from PyBullet, the limits and the exact scene -----------
+
+
+def test_the_stepper_module_imports_no_widget_library():
+    import subprocess
+    import sys
+
+    code = "import sys, rcm_edu.jog; print(sorted({'ipywidgets', 'ipyevents', 'meshcat'} & set(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_step_moves_pybullets_tip_by_v_dt_and_its_needle_through_the_remote_centre(sim):
+    """Seeded poses away from the vertical needle and the table, seeded velocities under the speed limit: the tip link
+    moves by ``v dt`` (to the servo's lag), the needle axis of PyBullet's link stays on the remote centre."""
+    rng = np.random.default_rng(15)
+    stepper = jog.JogStepper(sim)
+    lim = sim.params.limits
+    checked = 0
+    while checked < 12:
+        q0 = rng.uniform(lim[:, 0] + [0.2, 0.3, 0.1], lim[:, 1] - [0.2, 0.1, 0.1])
+        if sim.params.l1 + q0[2] * np.sin(q0[1]) < 0.03:  # the tip near the table: the floor would cut the step
+            continue
+        sim.reset(q0)
+        v = 0.02 * rng.uniform(-1, 1, 3)
+        stepper.step(v, 0.05)  # from rest: the servo's start-up
+        before = sim.link_pose(sim.tip_link)[:3, 3]
+        result = stepper.step(v, 0.05)
+        T_tip = sim.link_pose(sim.tip_link)
+        if result.limited:  # a target in the way: not this test's subject
+            continue
+        assert result.ok and result.message == "" and result.damping == 0.0
+        np.testing.assert_allclose(T_tip[:3, 3] - before, v * 0.05, atol=2e-5)  # the servo's lag: microns
+        assert rcm_edu.axis_distance_to_remote_centre(T_tip) < 1e-7
+        np.testing.assert_array_equal(result.q, sim.q)
+        np.testing.assert_allclose(result.q_ref, sim.q, atol=1e-5)
+        checked += 1
+
+
+@pytest.mark.parametrize(("joint", "side"), [(1, 0), (1, 1), (2, 0), (2, 1)])
+def test_a_step_into_a_joint_limit_stops_on_it_and_the_next_is_refused_naming_the_limit(sim, joint, side):
+    lim = sim.params.limits
+    q0 = np.array([0.3, -0.5, 0.25])  # the tip at least 50 mm above the table
+    inside = 0.005 if joint == 1 else 0.001  # rad or m: less than one step toward the limit goes
+    q0[joint] = lim[joint, side] + (inside if side == 0 else -inside)
+    sim.reset(q0)
+    stepper = jog.JogStepper(sim)
+    qd = np.zeros(3)
+    qd[joint] = (0.15 if joint == 1 else 0.03) * (-1 if side == 0 else 1)  # 7.5 mrad or 1.5 mm a step, under 50 mm/s
+    bound = lim[joint, side]
+    shown = f"{math.degrees(bound):.1f} deg" if joint < 2 else f"{1e3 * bound:.0f} mm"
+    note = f"{['theta1', 'theta2', 'd'][joint]} stopped at its {['lower', 'upper'][side]} limit {shown}"
+    first = stepper.step_joints(qd, 0.05)
+    assert first.ok and note in first.message  # shortened: it stopped on the limit
+    assert first.q_ref[joint] == bound
+    moved_to = sim.q
+    assert abs(moved_to[joint] - bound) < 1e-5
+    refused = stepper.step_joints(qd, 0.05)
+    assert not refused.ok and note in refused.message
+    np.testing.assert_allclose(sim.q, moved_to, atol=1e-6)  # nothing moved
+    away = stepper.step_joints(-qd, 0.05)
+    assert away.ok and away.message == "" and abs(sim.q[joint] - bound) > 1e-3
+
+
+def test_a_blocked_stepper_refuses_every_step_and_runs_no_physics(sim):
+    reason = ["the needle is moving to a click"]
+    stepper = jog.JogStepper(sim, blocked=lambda: reason[0])
+    sim.reset([0.5, -0.7, 0.3])
+    q = sim.q
+    stepper.plan_home()
+    for result in (stepper.step([0.01, 0.0, 0.0], 0.05), stepper.step_joints([0.1, 0.0, 0.0], 0.05),
+                   stepper.play_home(0.05)):
+        assert not result.ok and result.message == "jogging paused: the needle is moving to a click"
+        assert not result.qd.any()
+    np.testing.assert_array_equal(sim.q, q)  # not one physics step ran
+    assert not stepper.homing  # the way home is dropped: a click cancels jogging
+    reason[0] = None
+    assert stepper.step([0.01, 0.0, 0.0], 0.05).ok and not np.array_equal(sim.q, q)
+
+
+def test_the_stepper_goes_home_under_physics_and_says_so(sim):
+    sim.reset([0.8, -0.6, 0.3])
+    result = jog.JogStepper(sim).home(0.05)
+    assert result.ok and result.message == "home"
+    np.testing.assert_allclose(pybullet_q(sim), sim.params.home, atol=1e-5)  # PyBullet's joint states
+
+
+def test_a_stepper_that_follows_a_getter_jogs_the_current_sim_from_its_pose(sim):
+    current = [sim]
+    stepper = jog.JogStepper(sim)
+    stepper.follow(lambda: current[0])
+    with rcm_edu.RCMSim(camera=CAMERA) as other:
+        other.reset([0.4, -0.9, 0.22])
+        current[0] = other
+        before = other.link_pose(other.tip_link)[:3, 3]
+        q_sim = sim.q
+        result = stepper.step([0.0, 0.0, 0.01], 0.1)  # 1 mm up, in the new world
+        assert stepper.sim is other and result.ok
+        np.testing.assert_allclose(other.link_pose(other.tip_link)[:3, 3] - before, [0.0, 0.0, 1e-3], atol=2e-5)
+        np.testing.assert_array_equal(sim.q, q_sim)  # the old world is left alone
+
+
+@pytest.mark.parametrize("target", range(5))
+def test_inserting_toward_a_target_stops_short_of_its_exact_surface_and_is_refused_there(target):
+    """The needle aimed at a target's centre, its tip 6 mm before the surface the exact caster of tests/oracles.py
+    finds on that line: 12 steps of 1 mm inward never reach it (PyBullet's tip link), the tip stops within a few
+    millimetres of it, and the steps that can no longer move are refused naming the target."""
+    with rcm_edu.RCMSim(camera=CAMERA) as sim:
+        sim.set_robot_collisions(False)  # as in the click app: only the stepper keeps the needle out
+        shape = sim.scene.targets[target]
+        rc = np.array([0.0, 0.0, sim.params.l1])
+        direction = np.array(shape.center) - rc
+        direction /= np.linalg.norm(direction)
+        t_surface, who = ray_hits(sim.scene, rc, direction[None])
+        assert who[0] == target + 1, "another shape lies before the target on this line"
+        sim.reset(rcm_edu.ik(rc + (t_surface[0] - 0.006) * direction, sim.params))
+        stepper = jog.JogStepper(sim)
+        results, gaps = [], []
+        for _ in range(12):
+            results.append(stepper.step(0.02 * direction, 0.05))
+            tip = sim.link_pose(sim.tip_link)[:3, 3]
+            gaps.append(t_surface[0] - np.linalg.norm(tip - rc))  # along the needle's line, to the exact surface
+        assert min(gaps) > 0.0  # never on or in the target
+        assert gaps[-1] < jog.SCENE_CLEARANCE + 2e-3
+        note = f"the {shape.name} ({1e3 * jog.SCENE_CLEARANCE:.0f} mm clearance)"
+        assert not results[-1].ok and results[-1].message == note
+        assert results[0].ok and results[0].message == ""
+        back = stepper.step(-0.02 * direction, 0.05)
+        assert back.ok and back.message == ""
