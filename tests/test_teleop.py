@@ -849,7 +849,7 @@ def test_a_step_moves_pybullets_tip_by_v_dt_and_its_needle_through_the_remote_ce
     stepper = jog.JogStepper(sim)
     lim = sim.params.limits
     checked = 0
-    while checked < 12:
+    for _ in range(60):  # bounded: a stepper that limits every step fails below, it does not hang
         q0 = rng.uniform(lim[:, 0] + [0.2, 0.3, 0.1], lim[:, 1] - [0.2, 0.1, 0.1])
         if sim.params.l1 + q0[2] * np.sin(q0[1]) < 0.03:  # the tip near the table: the floor would cut the step
             continue
@@ -867,6 +867,7 @@ def test_a_step_moves_pybullets_tip_by_v_dt_and_its_needle_through_the_remote_ce
         np.testing.assert_array_equal(result.q, sim.q)
         np.testing.assert_allclose(result.q_ref, sim.q, atol=1e-5)
         checked += 1
+    assert checked >= 20  # of the 60 seeded poses, most are free steps
 
 
 @pytest.mark.parametrize(("joint", "side"), [(1, 0), (1, 1), (2, 0), (2, 1)])
