@@ -960,3 +960,23 @@ def test_inserting_toward_a_target_stops_short_of_its_exact_surface_and_is_refus
         assert results[0].ok and results[0].message == ""
         back = stepper.step(-0.02 * direction, 0.05)
         assert back.ok and back.message == ""
+
+
+def test_attached_to_a_busy_app_command_and_home_are_refused_and_move_nothing(sim):
+    """A click's motion owns the robot: the teleop's own entry points give way too, not only its loop."""
+    app = StandInApp(sim)
+    teleop = tp.attach(app)
+    sim.reset([0.5, -0.7, 0.3])
+    q = sim.q
+    app.busy = True
+    np.testing.assert_array_equal(teleop.command([0.0, 0.01, 0.0], 0.05), q)
+    assert not teleop.last.ok and teleop.note == "jogging paused: the needle is moving to a click"
+    teleop.command_joints([0.2, 0.0, 0.0], 0.05)
+    assert not teleop.last.ok
+    np.testing.assert_array_equal(teleop.home(), q)
+    assert teleop.note == "jogging paused: the needle is moving to a click"
+    np.testing.assert_array_equal(sim.q, q)  # not one physics step
+    app.busy = False
+    teleop.command([0.0, 0.01, 0.0], 0.05)
+    assert teleop.last.ok and not np.array_equal(sim.q, q)
+    teleop.close()
