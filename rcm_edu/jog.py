@@ -328,7 +328,7 @@ class JogStepper:
     ----------
     sim : rcm_edu.RCMSim
         The simulated robot; every motion runs under its physics, in simulated time.
-    servo : rcm_edu.control controller, optional
+    servo : rcm_edu.control.Controller, optional
         Tracks the reference; default PyBullet's position servo at the actuator limits
         (:class:`rcm_edu.control.BuiltinPosition`): it follows a ramp to within microns.
         ``sim.default_controller()`` (computed torque) also works, with lag and speed transients
@@ -351,9 +351,7 @@ class JogStepper:
         if blocked is not None and not callable(blocked):
             raise InputTypeError(f"{where}: blocked must be a callable or None, got {type(blocked).__name__}")
         self.blocked = blocked
-        if servo is not None and getattr(servo, "mode", None) not in ("torque", "position"):
-            raise InputTypeError(f"{where}: servo must be a rcm_edu.control controller, got {type(servo).__name__}")
-        self.servo = servo or control.BuiltinPosition()
+        self.servo = control.BuiltinPosition() if servo is None else control.check_controller(servo, "servo", where)
         self._q_ref = sim.q
         self._plan: tuple[control.Trajectory, float] | None = None
 

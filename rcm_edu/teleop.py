@@ -227,7 +227,7 @@ class Teleop:
         The simulated robot; every motion runs under its physics and controller, in simulated time.
     viewer : rcm_edu.Viewer, optional
         A meshcat view that follows the motion (shown in :attr:`widget`).
-    servo : rcm_edu.control controller, optional
+    servo : rcm_edu.control.Controller, optional
         Tracks the integrated joint reference (see :class:`rcm_edu.jog.JogStepper`); default PyBullet's servo.
     speed : float
         Tip speed at full deflection, m/s, at most :data:`rcm_edu.jog.SPEED_LIMIT`.
