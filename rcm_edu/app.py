@@ -24,7 +24,7 @@ the remote centre (far above every target) the needle re-aims, and the last leg 
 along the line from the remote centre to the point, which is checked free of other objects first
 (:meth:`RCMSim.scene_hit`); a blocked line is refused. A teleop attached to the app
 (:func:`rcm_edu.teleop.attach`) casts the tip's path of every jog step against the targets the same
-way and stops it :data:`rcm_edu.teleop.SCENE_CLEARANCE` short of a surface.
+way and stops it :data:`rcm_edu.jog.SCENE_CLEARANCE` short of a surface.
 
 The camera rides on the needle, so after a move it sees little more than the target reached.
 While the needle rests, **look from home** (:meth:`ClickApp.look_from_home`) shows the frame the

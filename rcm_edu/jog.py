@@ -74,10 +74,10 @@ DAMPING_THRESHOLD = 0.02
 MAX_DAMPING = 0.02
 #: The tip is kept this high above the table top (z = 0), m.
 TABLE_CLEARANCE = 0.005
-#: The tip stops this far before a target's surface (the scene's boxes and spheres), m: the scene cast of
-#: :meth:`rcm_edu.RCMSim.scene_hit` is approximate to about a millimetre on small shapes
-#: (``notebooks/03_camera.ipynb``).
-SCENE_CLEARANCE = 0.001
+#: The tip stops this far before a target's surface (the scene's boxes and spheres), m. The cast of
+#: :meth:`rcm_edu.RCMSim.scene_hit` is exact (:func:`rcm_edu.scene.cast_rays`); the clearance covers the
+#: servo's tracking and the chord of a step, which leave the tip ~0.2 µm inside at a clearance of 0.
+SCENE_CLEARANCE = 2e-5
 #: A step whose every joint moves less than this (rad or m) moved nothing: refused if it was asked to move.
 MOVED_NOTHING = 1e-9
 #: When the measured pose and the integrated reference differ by more than this (rad or m),
@@ -493,7 +493,7 @@ class JogStepper:
         if share < 1.0:
             qd = qd * share
             q_end = np.clip(q_ref + qd * dt, low, high)
-            limited.append(f"the {obstacle} ({1e3 * SCENE_CLEARANCE:.0f} mm clearance)")
+            limited.append(f"the {obstacle} ({1e3 * SCENE_CLEARANCE:g} mm clearance)")
         self.sim.run(RateSegment(q_ref.copy(), qd.copy(), dt), self.servo, hold=0.0)
         self._q_ref = q_end
         ok = not asked or bool(np.any(np.abs(qd) * dt > MOVED_NOTHING))

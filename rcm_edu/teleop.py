@@ -53,12 +53,6 @@ import numpy as np
 from .camera import PinholeCamera
 from .errors import ClosedError, InputTypeError
 from .jog import SPEED_LIMIT, JogResult, JogStepper, camera_velocity, check_dt, clean_axis, gamepad_input, limit_norm
-
-# Re-exported for tests/test_validation.py and tests/test_exercises.py, which import them from here; the lead
-# points those imports at rcm_edu.jog and removes these three lines at merge.
-from .jog import damped_rate as damped_rate
-from .jog import damping as damping
-from .jog import radial_dead_zone as radial_dead_zone
 from .kinematics import axis_distance_to_remote_centre, camera_pose
 from .params import CameraSpec, RCMParams
 from .pictures import jpeg

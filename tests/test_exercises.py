@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rcm_edu import RCMParams, exercises, fk, ik, jacobian, teleop, tip_position
+from rcm_edu import RCMParams, exercises, fk, ik, jacobian, jog, tip_position
 from rcm_edu.camera import focal_length_px
 
 
@@ -143,11 +143,11 @@ CASES = [
     (exercises.check_click_to_world, right_click_to_world, tip_frame_click_to_world),
     (exercises.check_plan_click, right_plan, no_q_ref_plan),
     # notebook 04b: the package's teleop functions are the right answers
-    (exercises.check_damped_rate, lambda J, v, lam: teleop.damped_rate(J, v, threshold=np.inf, max_damping=lam),
+    (exercises.check_damped_rate, lambda J, v, lam: jog.damped_rate(J, v, threshold=np.inf, max_damping=lam),
      lambda J, v, lam: np.linalg.pinv(J) @ v),  # no damping
-    (exercises.check_camera_velocity, teleop.camera_velocity,
+    (exercises.check_camera_velocity, jog.camera_velocity,
      lambda u, T, speed: speed * np.asarray(u, dtype=float)),  # the world's axes, not the camera's
-    (exercises.check_dead_zone, teleop.radial_dead_zone,
+    (exercises.check_dead_zone, jog.radial_dead_zone,
      lambda x, y, dz: (x if abs(x) > dz else 0.0, y if abs(y) > dz else 0.0)),  # a square, unscaled
 ]
 

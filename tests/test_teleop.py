@@ -565,7 +565,7 @@ def test_inside_the_click_app_jogging_stops_at_a_target_and_never_drives_the_nee
         for _ in range(10):  # 20 mm/s straight down for 0.5 s: 10 mm into the box without the check
             teleop.command([0.0, 0.0, -0.02], 0.05)
             assert penetration(box, sim.link_pose(sim.tip_link)[:3, 3]) < 1e-3
-        assert teleop.note == f"the red box ({1e3 * jog.SCENE_CLEARANCE:.0f} mm clearance)"
+        assert teleop.note == f"the red box ({1e3 * jog.SCENE_CLEARANCE:g} mm clearance)"
         teleop.command([0.0, 0.0, 0.02], 0.25)  # away from the box: free
         up = sim.link_pose(sim.tip_link)[:3, 3]
         assert up[2] - tip[2] > 4e-3 and teleop.note == ""
@@ -955,7 +955,7 @@ def test_inserting_toward_a_target_stops_short_of_its_exact_surface_and_is_refus
             gaps.append(t_surface[0] - np.linalg.norm(tip - rc))  # along the needle's line, to the exact surface
         assert min(gaps) > 0.0  # never on or in the target
         assert gaps[-1] < jog.SCENE_CLEARANCE + 2e-3
-        note = f"the {shape.name} ({1e3 * jog.SCENE_CLEARANCE:.0f} mm clearance)"
+        note = f"the {shape.name} ({1e3 * jog.SCENE_CLEARANCE:g} mm clearance)"
         assert not results[-1].ok and results[-1].message == note
         assert results[0].ok and results[0].message == ""
         back = stepper.step(-0.02 * direction, 0.05)

@@ -48,8 +48,9 @@ from rcm_edu import (
 from rcm_edu.app import centre_pixel, css_to_pixel
 from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError, UnreachableError
 from rcm_edu.frustum import pinhole_from_projection, projection_matrix, view_matrix
+from rcm_edu.jog import JogStepper, camera_velocity, damping
 from rcm_edu.scene import cast_rays
-from rcm_edu.teleop import attach, camera_velocity, damping
+from rcm_edu.teleop import attach
 
 P = RCMParams()
 HOME = list(P.home)
@@ -459,7 +460,7 @@ def test_the_table_covers_every_public_name():
             assert issubclass(obj, ValueError), name  # the error classes: caught by one except ValueError
             continue
         assert name in labels, f"rcm_edu.{name} has no row in the table"
-    for cls in (ClickApp, Teleop, RCMSim, RobotModel, Viewer, Frame, PinholeCamera):
+    for cls in (ClickApp, Teleop, JogStepper, RCMSim, RobotModel, Viewer, Frame, PinholeCamera):
         public = {n for n, _ in inspect.getmembers(cls) if not n.startswith("_")}
         fields = set(getattr(cls, "__dataclass_fields__", {}))
         missing = {n for n in public - fields if f"{cls.__name__}.{n}" not in methods} - NO_ARGUMENT[cls.__name__]
