@@ -35,7 +35,8 @@ from .params import RCMParams
 from .validation import check_image_size, default, describe, is_real, real
 
 if TYPE_CHECKING:
-    from .sim import Frame, RCMSim
+    from .frame import Frame
+    from .sim import RCMSim
 
 #: A click succeeds when the tip ends within this distance of the clicked point, m.
 CLICK_TOLERANCE = 1e-3
