@@ -58,32 +58,21 @@ from .errors import ClosedError, InputError, InputTypeError
 from .params import CameraSpec
 from .pictures import depth_image, jpeg, mark_pixel, render_from, segmentation_image
 from .pipeline import (
-    APPROACH_DEPTH,
-    CLICK_TOLERANCE,
-    LEG_NAMES,
-    RESULTS_KEPT,
     ClickPlan,
     ClickResult,
     ClickSession,
-    approach_waypoints,
-    centre_pixel,
     check_speed,
-    css_to_pixel,
     event_pixel,
     plan_fields,
 )
-from .query import MAX_APP_RESOLUTION, RESOLUTIONS, AppQuery, bad_query_html, parse_query
+from .query import RESOLUTIONS
 from .sim import Frame, RCMSim
 from .validation import check_image_size, describe, flag, instance, integer
 
 if TYPE_CHECKING:
     import asyncio
 
-#: What this module offers: the app, and (from :mod:`rcm_edu.pipeline` and :mod:`rcm_edu.query`) the names that
-#: notebooks, exercises, the app's page and :mod:`rcm_edu.serve` import from here.
-__all__ = ["AIM_HINT", "APPROACH_DEPTH", "CLICK_TOLERANCE", "LEG_NAMES", "LIVE_PERIOD", "MAX_APP_RESOLUTION",
-           "RESOLUTIONS", "RESULTS_KEPT", "SPEEDS", "VIEWS", "AppQuery", "ClickApp", "ClickResult", "ClickView",
-           "approach_waypoints", "bad_query_html", "centre_pixel", "css_to_pixel", "parse_query", "status_html"]
+__all__ = ["AIM_HINT", "LIVE_PERIOD", "SPEEDS", "VIEWS", "ClickApp", "ClickView", "status_html"]
 
 #: How often the camera image is re-rendered while the needle moves, s of wall time (at most).
 LIVE_PERIOD = 0.15

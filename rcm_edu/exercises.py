@@ -325,14 +325,14 @@ def check_css_to_pixel(student_css_to_pixel: Callable[..., np.ndarray], n: int =
     Cases: random clicks on images shown larger, smaller and at their own size, and stretched
     differently along the two axes. Forgetting the half pixel fails every case by 0.5 px.
 
-    >>> from rcm_edu.app import css_to_pixel
+    >>> from rcm_edu.pipeline import css_to_pixel
     >>> check_css_to_pixel(css_to_pixel)
     PASS check_css_to_pixel: all 300 cases within 1e-09 px
     >>> print(check_css_to_pixel(lambda x, y, w, h, W, H: np.array([x * W / w, y * H / h])).failures[0])
     case 0: click (1192.69, 539.95) CSS px on 1280x720 shown at 1250.0x703.1: answered (1221.31, 552.91), \
 should be (1220.81, 552.41)
     """
-    from .app import css_to_pixel
+    from .pipeline import css_to_pixel
 
     rng = np.random.default_rng(41)
     images = [(1280, 720), (640, 360), (320, 240)]
@@ -408,15 +408,15 @@ def check_plan_click(student_plan: Callable[[np.ndarray, np.ndarray], np.ndarray
     is free: without ``q_ref = q_now`` the needle would turn about its axis for nothing.
 
     >>> from rcm_edu import ik
-    >>> from rcm_edu.app import approach_waypoints
+    >>> from rcm_edu.pipeline import approach_waypoints
     >>> check_plan_click(lambda p, q: approach_waypoints(q, ik(p, q_ref=q)))
     PASS check_plan_click: all 200 cases within 1e-09 (rad, m)
     >>> print(check_plan_click(lambda p, q: approach_waypoints(q, ik(p))).failures[0])
     case 0 (straight below the remote centre): waypoint 2 (re-aim) is (+0.000, -1.571, 0.080), \
 should be (-2.371, -1.571, 0.080)
     """
-    from .app import LEG_NAMES, approach_waypoints
     from .kinematics import ik
+    from .pipeline import LEG_NAMES, approach_waypoints
 
     params = RCMParams()
     rng = np.random.default_rng(43)

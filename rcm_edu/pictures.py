@@ -22,6 +22,7 @@ def render_from(sim: RCMSim, q) -> Frame:
     The joints are put at ``q`` for the render and their positions and velocities restored
     exactly afterwards; no physics step runs, so the world is as before the call.
 
+    >>> from rcm_edu import CameraSpec
     >>> with RCMSim(camera=CameraSpec(160, 90)) as sim:
     ...     sim.reset([0.5, -0.8, 0.25])
     ...     q = sim.q
@@ -78,7 +79,7 @@ def mark_pixel(picture: np.ndarray, u: float, v: float, rgb=(255, 140, 0)) -> np
 def jpeg(picture: np.ndarray, quality: int = 88) -> bytes:
     """``picture`` (H, W, 3) uint8 as JPEG bytes: the one encoder of every live image (app, teleop, preview).
 
-    >>> jpeg(np.zeros((4, 6, 3), np.uint8))[:2] == b"\xff\xd8"
+    >>> jpeg(np.zeros((4, 6, 3), np.uint8))[:2] == bytes([0xFF, 0xD8])  # a JPEG's start-of-image marker
     True
     """
     buffer = io.BytesIO()

@@ -43,8 +43,8 @@ from voila.configuration import VoilaConfiguration
 from voila.paths import collect_template_paths
 from voila.tornado.handler import TornadoVoilaHandler
 
-from .app import bad_query_html, parse_query
 from .errors import InputError
+from .query import bad_query_html, parse_query
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8866

@@ -23,7 +23,7 @@ from browser import browser_page, lab_server, require_chromium, run_all_in_lab, 
 from oracles import exact_points
 
 from rcm_edu import RCMParams, RCMSim, camera_pose
-from rcm_edu.app import centre_pixel
+from rcm_edu.pipeline import centre_pixel
 
 pytestmark = pytest.mark.slow
 

@@ -501,8 +501,9 @@ def test_attached_to_an_app_a_click_cancels_jogging_and_the_image_follows(sim):
 
 
 def test_inside_the_click_app_a_click_cancels_jogging_and_reaches_its_target():
-    from rcm_edu.app import CLICK_TOLERANCE, ClickApp, centre_pixel
+    from rcm_edu.app import ClickApp
     from rcm_edu.errors import NoSurfaceError
+    from rcm_edu.pipeline import CLICK_TOLERANCE, centre_pixel
 
     app = ClickApp(viewer=False, camera=CameraSpec(320, 180), speed=math.inf, live=False)
     teleop = tp.attach(app, tick=0.02)
@@ -551,7 +552,8 @@ def penetration(box, p):
 
 def test_inside_the_click_app_jogging_stops_at_a_target_and_never_drives_the_needle_into_it():
     """The app turns robot-scene contacts off: the teleop itself must keep the tip out of the targets."""
-    from rcm_edu.app import ClickApp, centre_pixel
+    from rcm_edu.app import ClickApp
+    from rcm_edu.pipeline import centre_pixel
 
     with ClickApp(viewer=False, camera=CameraSpec(320, 180), speed=math.inf, live=False) as app:
         teleop = tp.attach(app)

@@ -45,10 +45,10 @@ from rcm_edu import (
     tip_position,
     validation,
 )
-from rcm_edu.app import centre_pixel, css_to_pixel
 from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError, UnreachableError
 from rcm_edu.frustum import pinhole_from_projection, projection_matrix, view_matrix
 from rcm_edu.jog import JogStepper, camera_velocity, damping
+from rcm_edu.pipeline import centre_pixel, css_to_pixel
 from rcm_edu.scene import cast_rays
 from rcm_edu.teleop import attach
 
@@ -552,7 +552,8 @@ def test_random_junk_in_the_kinematics_raises_input_error_naming_the_argument(x)
 def test_random_junk_as_a_number_raises_input_error(x):
     calls = (
         (lambda v: damping(v), "sigma_min", lambda v: _is_real(v) and v >= 0),
-        (lambda v: css_to_pixel(v, 1.0, 10.0, 10.0, 640, 360), "x_css", _is_real),
+        (lambda v: css_to_pixel(v, 1.0, 10.0, 10.0, 640, 360), "x_css",
+         lambda v: _is_real(v) and math.isfinite(float(v) * 640 / 10.0)),
         (lambda v: RCMParams(l1=v), "l1", lambda v: _is_real(v) and v >= 0),
         (lambda v: CameraSpec(v, 90), "width",
          lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 < v <= validation.MAX_IMAGE_SIDE),

@@ -110,7 +110,7 @@ def test_a_click_still_moves_the_robot_when_the_3d_view_has_died(caplog):
     viewer = Viewer(camera=CameraSpec(640, 360))
     try:
         with ClickApp(viewer=viewer, camera=CameraSpec(640, 360), speed=math.inf, live=True) as app:
-            from rcm_edu.app import centre_pixel
+            from rcm_edu.pipeline import centre_pixel
 
             kill_server(viewer)
             body = app.sim.target_ids[0]
