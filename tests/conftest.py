@@ -1,17 +1,40 @@
-"""Session-wide checks shared by the test modules."""
+"""Session-wide checks shared by the test modules.
 
-import psutil
+Only pytest and the standard library are imported here, so that the pure-maths tests run on a bare
+``pip install -e . pytest`` (``make test-core``). psutil, which finds the meshcat servers, comes with the
+``[test]`` extra and is imported where it is used.
+"""
+
+import importlib.util
+
 import pytest
-from processes import meshcat_servers
+from processes import meshcat_servers  # sets the session marker before anything starts (see processes.py)
 
 # Notebooks that tests read as data (never run): not for nbval.
 collect_ignore = ["fixtures"]
+# pytest-timeout (the [test] extra) reads pyproject's `timeout` and the tests' `timeout` marks; on a core install
+# they are declared here instead, inert, so that warnings-as-errors does not refuse them as unknown.
+TIMEOUT_PLUGIN_MISSING = importlib.util.find_spec("pytest_timeout") is None
+
+
+def pytest_addoption(parser):
+    if TIMEOUT_PLUGIN_MISSING:
+        parser.addini("timeout", "pytest-timeout's limit per test, s (inert: pytest-timeout is not installed)")
+
+
+def pytest_configure(config):
+    if TIMEOUT_PLUGIN_MISSING:
+        config.addinivalue_line("markers", "timeout(seconds): pytest-timeout's limit (inert: it is not installed)")
 
 
 @pytest.fixture(scope="session", autouse=True)
 def no_meshcat_server_outlives_the_session():
     """At the end of the run no meshcat server this session started (and so no port of one) may remain."""
     yield
+    if importlib.util.find_spec("meshcat") is None:
+        return  # without meshcat no meshcat server can have started (a core install: numpy, sympy, pytest)
+    import psutil
+
     # A notebook kernel that just shut down leaves its server up to a second to notice.
     _, alive = psutil.wait_procs(meshcat_servers(), timeout=5)
     if alive:

@@ -3,12 +3,17 @@
 A notebook kernel's server is re-parented when the kernel exits, so a search below the test
 process would miss it. Every process this session starts inherits ``SESSION_MARKER`` in its
 environment (set by ``tests/conftest.py`` before anything starts), and that is what we look for.
+Setting the marker needs only the standard library; psutil (the ``[test]`` extra) is imported by the search.
 """
+
+from __future__ import annotations
 
 import os
 import uuid
+from typing import TYPE_CHECKING
 
-import psutil
+if TYPE_CHECKING:
+    import psutil
 
 SERVER_MODULE = "rcm_edu._meshcat_server"
 SESSION_VARIABLE = "RCM_EDU_TEST_SESSION"
@@ -17,6 +22,8 @@ SESSION_MARKER = os.environ.setdefault(SESSION_VARIABLE, uuid.uuid4().hex)
 
 def meshcat_servers(root: psutil.Process | None = None) -> list[psutil.Process]:
     """rcm_edu meshcat servers below ``root``, or, without one, all those started by this session."""
+    import psutil
+
     candidates = root.children(recursive=True) if root else psutil.process_iter()
     found = []
     for proc in candidates:
