@@ -12,7 +12,7 @@ PORT ?= 8888
 AS_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root)
 LAB := $(BIN)/jupyter lab --ip=127.0.0.1 --port=$(PORT) --ServerApp.root_dir=. $(AS_ROOT)
 
-.PHONY: install lab lab-student test test-slow test-numerics bench app demo generate student clean
+.PHONY: install lab lab-student test test-core test-slow test-numerics bench app demo generate student clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(v != "3.11" and \
@@ -39,6 +39,22 @@ lab-student: student $(LAB_SETTINGS)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -m "not slow"
+
+# The pure-maths floor on a bare install: a venv of its own with only `pip install -e . pytest` (numpy, sympy),
+# running the floor's doctests and the tests that need nothing more. CORE_MODULES is tests/test_structure.py's FLOOR.
+CORE_VENV := .venv-core
+CORE_MODULES := errors validation params _generated symbolic kinematics camera scene linkage
+CORE_TESTS := tests/test_kinematics.py tests/test_symbolic.py tests/test_params.py tests/test_linkage.py \
+  tests/test_scene.py tests/test_structure.py
+
+$(CORE_VENV)/.installed: pyproject.toml constraints.txt
+	test -x $(CORE_VENV)/bin/python || $(PYTHON) -m venv $(CORE_VENV)
+	$(CORE_VENV)/bin/python -m pip install --quiet -c constraints.txt -e . pytest
+	touch $@
+
+test-core: $(CORE_VENV)/.installed
+	$(CORE_VENV)/bin/python -m pytest -o addopts="" -p no:cacheprovider --doctest-modules \
+	  $(addprefix rcm_edu/,$(addsuffix .py,$(CORE_MODULES))) $(CORE_TESTS)
 
 # What is slow: real browsers against JupyterLab and Voila, real servers probed over loopback.
 test-slow: $(STAMP) $(LAB_SETTINGS)
@@ -69,4 +85,4 @@ generate: $(STAMP)
 	$(BIN)/python -m rcm_edu.symbolic
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) $(CORE_VENV) build *.egg-info

@@ -226,6 +226,12 @@ def test_importing_the_floor_loads_no_simulator_viewer_or_widget():
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
+def test_make_test_core_runs_the_doctests_of_the_whole_floor():
+    makefile = (PACKAGE.parent / "Makefile").read_text()
+    listed = next(line for line in makefile.splitlines() if line.startswith("CORE_MODULES :="))
+    assert sorted(listed.split(":=")[1].split()) == sorted(FLOOR)
+
+
 # --- each guard can fail ---------------------------------------------------------------------------------------
 
 
