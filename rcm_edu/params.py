@@ -1,21 +1,32 @@
-"""Every number that describes the robot and its camera, defined once.
+"""The numbers that describe the robot and its camera, each defined once: geometry, joint limits, masses, camera.
 
-Units are SI (m, rad). The world frame {W} has its origin on the table top, directly
+Units are SI (m, rad, kg). The world frame {W} has its origin on the table top, directly
 below the remote centre, z up; the remote centre is at ``(0, 0, l1)``.
+
+Other numbers live with what they describe, once each: the motors (effort, speed, inertia, with their
+datasheets) in :mod:`rcm_edu.control`; the table and the targets, the world rather than the robot, in
+:mod:`rcm_edu.scene`; the shapes of the links, which only the URDF uses, in :mod:`rcm_edu.robot`; the
+viewer's drawing sizes in :mod:`rcm_edu.viz`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
 from .errors import InputError, InputTypeError, JointLimitError
-from .validation import as_vectors, check_clip_planes, check_image_size, describe, is_real, real
+from .validation import as_vectors, check_clip_planes, check_image_size, describe, first_bad, is_real, real, real_range
 
 JOINT_NAMES = ("theta1", "theta2", "d")
 JOINT_UNITS = ("rad", "rad", "m")
+#: Link masses, kg, by URDF link name (:data:`rcm_edu.robot.LINK_NAMES`): what the physics engine moves and the
+#: gain design weighs (notebook 05). The kinematics needs none of them. Read-only.
+MASSES = MappingProxyType(
+    {"base": 1.0, "yaw_link": 0.4, "pitch_link": 0.2, "needle": 0.01, "tip": 0.001, "camera": 0.02}
+)
 
 
 @dataclass(frozen=True)
@@ -66,9 +77,7 @@ class RCMParams:
         for name in ("l1", "a", "b"):
             real(getattr(self, name), name, "RCMParams", low=0.0, unit="m")
         for name in ("theta1_limits", "theta2_limits", "d_limits"):
-            low, high = _pair(getattr(self, name), name)
-            if not low < high:
-                raise InputError(f"RCMParams.{name} must be finite (low, high) with low < high, got {(low, high)!r}")
+            real_range(getattr(self, name), name, "RCMParams")
         if self.d_limits[0] <= 0:
             raise InputError(f"RCMParams.d_limits[0] must be > 0 m (d = 0 is singular), got {self.d_limits[0]!r}")
         if not (-math.pi / 2 <= self.theta2_limits[0] and self.theta2_limits[1] <= math.pi / 2):
@@ -120,25 +129,17 @@ class RCMParams:
         excess = np.maximum(below, above)
         bad = excess > tol
         if bad.any():
-            index = np.argwhere(bad)[0]
-            joint = int(index[-1])
-            where = "" if q.ndim == 1 else f" at index {tuple(int(i) for i in index[:-1])}"
+            pose, where = first_bad(bad.any(axis=-1))
+            joint = int(np.argmax(bad[pose]))
             count = int(bad.any(axis=-1).sum())
             more = "" if count == 1 else f" ({count} poses are outside the limits)"
             low, high = limits[joint]
             unit = JOINT_UNITS[joint]
             raise JointLimitError(  # the excess with significant digits: a micro-radian is not "0.0000"
-                f"{JOINT_NAMES[joint]} = {q[tuple(index)]:.4f} {unit}{where} is outside "
-                f"[{low:.4f}, {high:.4f}] {unit} by {excess[tuple(index)]:.4g} {unit}{more}"
+                f"{JOINT_NAMES[joint]} = {q[pose][joint]:.4f} {unit}{where} is outside "
+                f"[{low:.4f}, {high:.4f}] {unit} by {excess[pose][joint]:.4g} {unit}{more}"
             )
         return q
-
-
-def _pair(x, name: str) -> tuple[float, float]:
-    """``RCMParams.<name>``, a (low, high) pair of real numbers, as floats."""
-    if isinstance(x, (str, bytes)) or not hasattr(x, "__len__") or len(x) != 2:
-        raise InputTypeError(f"RCMParams: {name} must be a (low, high) pair of numbers, got {describe(x)}")
-    return real(x[0], f"{name}[0]", "RCMParams"), real(x[1], f"{name}[1]", "RCMParams")
 
 
 @dataclass(frozen=True)

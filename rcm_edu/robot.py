@@ -1,8 +1,9 @@
 """The robot description (URDF), generated from :class:`~rcm_edu.params.RCMParams`.
 
 One source of numbers: the kinematic chain (``l1``, the camera offsets ``a`` and ``b``, the joint
-limits) comes from ``RCMParams``; this module adds only what kinematics does not need, the
-shapes, masses and actuator limits below. The chain reproduces :func:`rcm_edu.fk` exactly:
+limits) comes from ``RCMParams``, the link masses from :data:`rcm_edu.params.MASSES` and the actuator
+limits from the motors; this module adds only what nothing else uses, the shapes of the links below.
+The chain reproduces :func:`rcm_edu.fk` exactly:
 
 ======================  =========================================================================
 joint (motor)           transform from the parent link frame to the child link frame
@@ -22,7 +23,7 @@ from __future__ import annotations
 import math
 
 from .control import MOTORS
-from .params import JOINT_NAMES, RCMParams
+from .params import JOINT_NAMES, MASSES, RCMParams
 from .validation import default
 
 #: Link names in chain order; PyBullet's link index of each is its position minus one (base = -1).
@@ -36,8 +37,6 @@ NEEDLE_BEHIND_CENTRE = 0.05
 #: Actuator limits for the physics engine: (effort in N.m or N, speed in rad/s or m/s) per joint,
 #: from the motors of :data:`rcm_edu.control.MOTORS` (their source is stated there).
 ACTUATOR_LIMITS = {name: (m.effort_limit, m.velocity_limit) for name, m in zip(JOINT_NAMES, MOTORS, strict=True)}
-#: Link masses, kg.
-MASSES = {"base": 1.0, "yaw_link": 0.4, "pitch_link": 0.2, "needle": 0.01, "tip": 0.001, "camera": 0.02}
 
 _COLOURS = {
     "aluminium": (0.75, 0.75, 0.78, 1.0),

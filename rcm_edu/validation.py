@@ -116,6 +116,28 @@ def _check_range(value, name, where, low, high, low_open, high_open, unit) -> No
         raise InputError(f"{_at(where)}{name} = {value:g}{u} is above its limit {high:g}{u} by {value - high:.4g}{u}")
 
 
+def real_range(x, name: str, where: str = "") -> tuple[float, float]:
+    """``x``, a ``(low, high)`` pair of finite real numbers with ``low < high``, as two floats.
+
+    >>> real_range((0.05, 0.45), "d_limits", "RCMParams")
+    (0.05, 0.45)
+    >>> real_range((0.45, 0.05), "d_limits", "RCMParams")
+    Traceback (most recent call last):
+    ...
+    rcm_edu.errors.InputError: RCMParams: d_limits must be a (low, high) range with low < high, got (0.45, 0.05)
+    """
+    try:
+        size = len(x)
+    except TypeError:  # a number, None, a 0-d array
+        size = None
+    if isinstance(x, (str, bytes)) or size != 2:
+        raise InputTypeError(f"{_at(where)}{name} must be a (low, high) pair of numbers, got {describe(x)}")
+    low, high = real(x[0], f"{name}[0]", where), real(x[1], f"{name}[1]", where)
+    if not low < high:
+        raise InputError(f"{_at(where)}{name} must be a (low, high) range with low < high, got ({low!r}, {high!r})")
+    return low, high
+
+
 def flag(x, name: str, where: str = "") -> bool:
     """``x`` as a bool; only ``True``/``False`` (or numpy's) are flags, not 0, 1 or a string."""
     if not isinstance(x, (bool, np.bool_)):
@@ -197,6 +219,28 @@ def _holds_a_bool(x) -> bool:
     return any(isinstance(v, (bool, np.bool_)) or (isinstance(v, (list, tuple)) and _holds_a_bool(v)) for v in x)
 
 
+def first_bad(bad, name: str = "") -> tuple[tuple[int, ...], str]:
+    """Where the first True of the mask ``bad`` (which holds one) is, in C order, and how a message names it.
+
+    Returns ``(index, place)``: ``index`` a tuple for indexing the array ``bad`` was computed from (``()`` for
+    a 0-d mask). With ``name``, ``place`` names the element, ``"name[i, j]"`` (``"name"`` alone for a 0-d
+    mask); without, it is the phrase ``" at index i"`` (``" at index (i, j)"``, ``""`` for a 0-d mask) that
+    follows a message's description of a value taken from a batch.
+
+    >>> first_bad(np.array([[False, False], [True, True]]), "T")
+    ((1, 0), 'T[1, 0]')
+    >>> first_bad(np.array([False, False, True]))
+    ((2,), ' at index 2')
+    >>> first_bad(np.array([[False, True]])), first_bad(np.array(True))
+    (((0, 1), ' at index (0, 1)'), ((), ''))
+    """
+    bad = np.asarray(bad, dtype=bool)
+    index = tuple(int(i) for i in np.argwhere(bad)[0]) if bad.ndim else ()
+    if name:
+        return index, f"{name}[{', '.join(map(str, index))}]" if index else name
+    return index, "" if not index else f" at index {index[0] if len(index) == 1 else index}"
+
+
 def check_finite(x, name: str, where: str = "") -> np.ndarray:
     """Return ``x`` as a float array, or raise :class:`InputError` naming its first NaN or infinity.
 
@@ -208,8 +252,7 @@ def check_finite(x, name: str, where: str = "") -> np.ndarray:
     arr = real_array(x, name, where)
     finite = np.isfinite(arr)
     if not finite.all():
-        index = tuple(int(i) for i in np.argwhere(~finite)[0]) if arr.ndim else ()
-        at = f"{name}[{', '.join(map(str, index))}]" if index else name
+        index, at = first_bad(~finite, name)
         raise InputError(f"{_at(where)}{name} must be finite; {at} is {arr[index]}")
     return arr
 

@@ -71,6 +71,19 @@ def test_the_urdf_names_its_actuated_joints_as_params_does():
     assert tuple(j.get("name") for j in joints if j.get("type") != "fixed") == JOINT_NAMES
 
 
+def test_the_urdf_weighs_each_link_with_the_mass_params_defines():
+    import xml.etree.ElementTree as ET
+
+    from rcm_edu.params import MASSES
+    from rcm_edu.robot import LINK_NAMES, urdf
+
+    links = ET.fromstring(urdf(RCMParams())).findall("link")
+    assert {link.get("name"): float(link.find("inertial/mass").get("value")) for link in links} == dict(MASSES)
+    assert set(MASSES) == set(LINK_NAMES)
+    with pytest.raises(TypeError):
+        MASSES["needle"] = 1.0  # one definition, read-only: a notebook cannot change the robot behind the URDF
+
+
 def test_importing_rcm_edu_loads_no_heavy_dependency():
     import subprocess
     import sys
@@ -85,6 +98,17 @@ def test_a_limit_overshoot_is_printed_with_significant_digits_never_as_zero():
     micro = r"^theta2 = -1\.5708 rad is outside \[-1\.5708, -0\.1745\] rad by 1\.2e-06 rad$"
     with pytest.raises(JointLimitError, match=micro):
         RCMParams().check_q([0.0, -math.pi / 2 - 1.2e-6, 0.2])
-    nano = r"^d = 0\.4500 m at index \(1,\) is outside \[0\.0500, 0\.4500\] m by 3e-08 m$"
+    nano = r"^d = 0\.4500 m at index 1 is outside \[0\.0500, 0\.4500\] m by 3e-08 m$"
     with pytest.raises(JointLimitError, match=nano):
         RCMParams().check_q([[0.0, -1.0, 0.2], [0.0, -1.0, 0.45 + 3e-8]])
+
+
+def test_a_batch_of_poses_names_its_first_bad_pose_as_ik_names_its_first_bad_target():
+    q = np.array([RCMParams().home] * 5)
+    q[[2, 4], 2] = 0.9
+    one_axis = (r"^d = 0\.9000 m at index 2 is outside "
+                r"\[0\.0500, 0\.4500\] m by 0\.45 m \(2 poses are outside the limits\)$")
+    with pytest.raises(JointLimitError, match=one_axis):
+        RCMParams().check_q(q)
+    with pytest.raises(JointLimitError, match=r"^d = 0\.9000 m at index \(1, 0\) is outside"):
+        RCMParams().check_q(q.reshape(5, 1, 3)[[0, 2]])
