@@ -1,7 +1,7 @@
 """Checkers for the notebooks' exercises: run a student's function against the package's answer.
 
 Each ``check_*`` function takes the student's function, runs it on many cases (seeded, so the
-report is the same every time) and returns a :class:`CheckResult` whose text lists the cases
+report is the same every time) and returns a :class:`CheckResult` whose message lists the cases
 that fail and by how much. A function that raises (``NotImplementedError`` in the student
 version of a notebook) is reported, not re-raised, so the rest of the notebook still runs.
 """
@@ -24,7 +24,18 @@ SHOWN_FAILURES = 5
 
 @dataclass(frozen=True)
 class CheckResult:
-    """The outcome of one checker: ``ok`` when every case passed; ``failures`` describe the others."""
+    """The outcome of one checker: ``ok`` when every case passed; ``failures`` describe the others.
+
+    Like every ``*Result`` of the package, it has ``ok`` and a ``message`` saying why (CONTRIBUTING.md); a
+    notebook cell shows the message.
+
+    >>> result = CheckResult("check_fk", 3, ("q = (0, 0, 0.1): tip off by 0.2 m",), "1e-09 m")
+    >>> result.ok
+    False
+    >>> print(result.message)
+    FAIL check_fk: 1 of 3 cases fail (tolerance 1e-09 m)
+      - q = (0, 0, 0.1): tip off by 0.2 m
+    """
 
     name: str
     n_cases: int
@@ -36,6 +47,11 @@ class CheckResult:
         return not self.failures
 
     def __repr__(self) -> str:
+        return self.message
+
+    @property
+    def message(self) -> str:
+        """``PASS ...`` with the number of cases, or ``FAIL ...`` listing the first failing cases."""
         if self.ok:
             return f"PASS {self.name}: all {self.n_cases} cases within {self.tolerance}"
         lines = [f"FAIL {self.name}: {len(self.failures)} of {self.n_cases} cases fail (tolerance {self.tolerance})"]

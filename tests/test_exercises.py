@@ -156,10 +156,10 @@ CASES = [
 def test_checker_passes_a_right_answer_and_fails_a_wrong_one(checker, right, wrong):
     good = checker(right)
     assert good.ok, repr(good)
-    assert repr(good).startswith("PASS")
+    assert repr(good).startswith("PASS") and good.message == repr(good)
     bad = checker(wrong)
     assert not bad.ok
-    text = repr(bad)
+    text = bad.message
     assert text.startswith("FAIL") and f"of {bad.n_cases} cases fail" in text
     assert bad.failures[0] in text
     missing = checker(not_implemented)
