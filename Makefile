@@ -41,9 +41,11 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow"
 
 # The pure-maths floor on a bare install: a venv of its own with only `pip install -e . pytest` (numpy, sympy),
-# running the floor's doctests and the tests that need nothing more. CORE_MODULES is tests/test_structure.py's FLOOR.
+# running the floor's doctests and the tests that need nothing more. CORE_MODULES is tests/test_structure.py's FLOOR
+# (a module NAME.py or a package NAME, below rcm_edu/).
 CORE_VENV := .venv-core
-CORE_MODULES := errors validation params _generated symbolic kinematics camera scene linkage
+CORE_MODULES := errors.py validation.py params.py _generated.py symbolic.py kinematics.py camera.py scene.py linkage.py \
+  robot.py control.py
 CORE_TESTS := tests/test_kinematics.py tests/test_symbolic.py tests/test_params.py tests/test_linkage.py \
   tests/test_scene.py tests/test_structure.py
 
@@ -54,7 +56,7 @@ $(CORE_VENV)/.installed: pyproject.toml constraints.txt
 
 test-core: $(CORE_VENV)/.installed
 	$(CORE_VENV)/bin/python -m pytest -o addopts="" -p no:cacheprovider --doctest-modules \
-	  $(addprefix rcm_edu/,$(addsuffix .py,$(CORE_MODULES))) $(CORE_TESTS)
+	  $(addprefix rcm_edu/,$(CORE_MODULES)) $(CORE_TESTS)
 
 # What is slow: real browsers against JupyterLab and Voila, real servers probed over loopback.
 test-slow: $(STAMP) $(LAB_SETTINGS)

@@ -18,6 +18,7 @@ notebook whose kernel still runs on the default paths fails, and the terminal su
 what each kernel reported.
 """
 
+import importlib.util
 import json
 import os
 
@@ -27,6 +28,10 @@ from rcm_edu.course import TEST_MODE_VARIABLE
 
 os.environ[TEST_MODE_VARIABLE] = "1"
 collect_ignore = ["rcm_edu/__main__.py"]
+# pytest-timeout (the [test] extra) reads pyproject's `timeout` and the tests' `timeout` marks. On a core install
+# (`make test-core`: numpy, sympy, pytest) they are declared here instead, inert, so that warnings-as-errors does
+# not refuse them as unknown.
+TIMEOUT_PLUGIN_MISSING = importlib.util.find_spec("pytest_timeout") is None
 
 NUMPY_FEATURE = "X86_V3"
 AVX2_KERNELS = {"haswell", "zen", "skylakex", "cooperlake", "sapphirerapids"}
@@ -45,11 +50,15 @@ del _json, _threadpoolctl, _features
 def pytest_addoption(parser):
     parser.addoption("--other-code-paths", action="store_true",
                      help="run notebook kernels with numpy's X86_V3 loops off and a lower OpenBLAS kernel")
+    if TIMEOUT_PLUGIN_MISSING:
+        parser.addini("timeout", "pytest-timeout's limit per test, s (inert: pytest-timeout is not installed)")
 
 
 def pytest_configure(config):
     if config.getoption("--other-code-paths"):
         config.pluginmanager.register(OtherCodePaths(), "other-code-paths")
+    if TIMEOUT_PLUGIN_MISSING:
+        config.addinivalue_line("markers", "timeout(seconds): pytest-timeout's limit (inert: it is not installed)")
 
 
 def openblas_architecture():

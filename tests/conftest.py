@@ -12,19 +12,6 @@ from processes import meshcat_servers  # sets the session marker before anything
 
 # Notebooks that tests read as data (never run): not for nbval.
 collect_ignore = ["fixtures"]
-# pytest-timeout (the [test] extra) reads pyproject's `timeout` and the tests' `timeout` marks; on a core install
-# they are declared here instead, inert, so that warnings-as-errors does not refuse them as unknown.
-TIMEOUT_PLUGIN_MISSING = importlib.util.find_spec("pytest_timeout") is None
-
-
-def pytest_addoption(parser):
-    if TIMEOUT_PLUGIN_MISSING:
-        parser.addini("timeout", "pytest-timeout's limit per test, s (inert: pytest-timeout is not installed)")
-
-
-def pytest_configure(config):
-    if TIMEOUT_PLUGIN_MISSING:
-        config.addinivalue_line("markers", "timeout(seconds): pytest-timeout's limit (inert: it is not installed)")
 
 
 @pytest.fixture(scope="session", autouse=True)

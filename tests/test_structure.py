@@ -45,8 +45,10 @@ REPEATED_BLOCKS = {
     "app.py ~ app.py: self._begin()": 8,  # ClickApp's two motion drivers (branch pipeline: one driver)
 }
 
-#: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (ARCHITECTURE.md).
-FLOOR = ("errors", "validation", "params", "_generated", "symbolic", "kinematics", "camera", "scene", "linkage")
+#: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (ARCHITECTURE.md). A package
+#: named here (rcm_edu/NAME/) brings all its modules.
+FLOOR = ("errors", "validation", "params", "_generated", "symbolic", "kinematics", "camera", "scene", "linkage",
+         "robot", "control")
 #: The third-party packages the floor may import: pyproject's ``[project] dependencies``.
 FLOOR_DEPENDENCIES = {"numpy", "sympy"}
 #: What importing the floor must not load (the simulator, the viewer, the widgets and the other extras).
@@ -57,6 +59,22 @@ HEAVY = ("pybullet", "ipywidgets", "ipyevents", "meshcat", "zmq", "tornado", "IP
 def package_sources() -> dict[str, str]:
     """The text of every module of rcm_edu, by its path relative to the package folder (``"sim.py"``)."""
     return {path.relative_to(PACKAGE).as_posix(): path.read_text() for path in sorted(PACKAGE.rglob("*.py"))}
+
+
+def module_name(path: str) -> str:
+    """The dotted name below rcm_edu of the module at ``path`` (relative to the package folder).
+
+    >>> module_name("sim.py"), module_name("control/actuators.py"), module_name("control/__init__.py")
+    ('sim', 'control.actuators', 'control')
+    """
+    parts = path.removesuffix(".py").split("/")
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def floor_sources() -> dict[str, tuple[str, str]]:
+    """The floor's modules: dotted name -> (path, text), every module of a floor package included."""
+    return {module_name(path): (path, text) for path, text in package_sources().items()
+            if module_name(path).split(".")[0] in FLOOR}
 
 
 # --- guard 1: class length -------------------------------------------------------------------------------------
@@ -141,7 +159,7 @@ def imported_modules(source: str, module: str) -> set[str]:
     >>> sorted(imported_modules("import numpy as np\\nfrom . import _generated\\nfrom .params import X", "kin"))
     ['numpy', 'rcm_edu._generated', 'rcm_edu.params']
     """
-    package = f"rcm_edu.{module}".rsplit(".", 1)[0].split(".")
+    package = f"rcm_edu.{module}".rsplit(".", 1)[0].split(".")  # a package's __init__: pass "name.__init__"
     names = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
@@ -212,24 +230,26 @@ def test_no_block_of_code_is_repeated_but_the_allowlisted_ones():
     assert not problems, "\n".join(problems + ["all repeated blocks:"] + places)
 
 
-@pytest.mark.parametrize("module", FLOOR)
+@pytest.mark.parametrize("module", sorted(floor_sources()))
 def test_the_floor_imports_only_the_standard_library_numpy_sympy_and_itself(module):
-    source = (PACKAGE / f"{module}.py").read_text()
-    assert floor_violations(source, module) == []
+    path, source = floor_sources()[module]
+    relative_to = f"{module}.__init__" if path.endswith("__init__.py") else module  # what `from . import` means
+    assert floor_violations(source, relative_to) == []
 
 
 def test_importing_the_floor_loads_no_simulator_viewer_or_widget():
     # The AST check above reads the text; this one runs it, in a fresh interpreter, to see what really loads.
-    code = (f"import importlib, sys\nfor m in {FLOOR!r}:\n    importlib.import_module('rcm_edu.' + m)\n"
+    modules = sorted(floor_sources())
+    code = (f"import importlib, sys\nfor m in {modules!r}:\n    importlib.import_module('rcm_edu.' + m)\n"
             f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
 def test_make_test_core_runs_the_doctests_of_the_whole_floor():
-    makefile = (PACKAGE.parent / "Makefile").read_text()
+    makefile = (PACKAGE.parent / "Makefile").read_text().replace("\\\n", " ")  # continued lines joined
     listed = next(line for line in makefile.splitlines() if line.startswith("CORE_MODULES :="))
-    assert sorted(listed.split(":=")[1].split()) == sorted(FLOOR)
+    assert sorted(name.removesuffix(".py") for name in listed.split(":=")[1].split()) == sorted(FLOOR)
 
 
 # --- each guard can fail ---------------------------------------------------------------------------------------
@@ -267,6 +287,10 @@ def test_the_floor_guard_sees_a_heavy_import_even_inside_a_function():
     assert floor_violations(lazy, "scene") == ["pybullet", "rcm_edu.sim"]
     assert floor_violations("from rcm_edu import viz\nimport meshcat.geometry as g\n", "params") == [
         "meshcat.geometry", "rcm_edu.viz"]
+    # In a floor package: `..` is rcm_edu, `.` the package, whose own modules are floor modules.
+    package = "from ..errors import InputError\nfrom .metrics import Response\nfrom ..app import ClickApp\n"
+    assert floor_violations(package, "control.controllers") == ["rcm_edu.app"]
+    assert floor_violations("from . import metrics\n", "control.__init__") == []
 
 
 def test_the_allowlists_can_only_shrink():
