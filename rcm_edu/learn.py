@@ -211,8 +211,8 @@ class ErrorSummary:
 class Evaluation:
     """How :class:`LearnedIK` does on held-out data.
 
-    A record of measurements, not a ``*Result``: an evaluation is never refused (data it was trained on is a
-    bad argument, :class:`~rcm_edu.errors.TrainingDataError`), so it has no ``ok`` (CONTRIBUTING.md).
+    A record of measurements, not a ``*Result``: an evaluation is never refused (evaluating on training data
+    raises :class:`~rcm_edu.errors.TrainingDataError`), so it has no ``ok`` (CONTRIBUTING.md).
 
     Attributes
     ----------

@@ -14,6 +14,7 @@ Only the standard library and pytest: ``make test-core`` runs this file as well.
 """
 
 import ast
+import re
 import subprocess
 import sys
 from collections import defaultdict
@@ -250,6 +251,31 @@ def test_make_test_core_runs_the_doctests_of_the_whole_floor():
     makefile = (PACKAGE.parent / "Makefile").read_text().replace("\\\n", " ")  # continued lines joined
     listed = next(line for line in makefile.splitlines() if line.startswith("CORE_MODULES :="))
     assert sorted(name.removesuffix(".py") for name in listed.split(":=")[1].split()) == sorted(FLOOR)
+
+
+def layer_table(markdown: str) -> dict[str, set[str]]:
+    """The table of CONTRIBUTING.md's layers: layer -> the module names (in backticks) of its row.
+
+    >>> row = "| **floor**: pure maths | `params`, `control` (a package) | numpy |"
+    >>> {layer: sorted(names) for layer, names in layer_table("| a | b | c |\\n|---|---|---|\\n" + row).items()}
+    {'floor': ['control', 'params']}
+    """
+    rows = {}
+    for line in re.sub(r"<!--.*?-->", "", markdown, flags=re.S).splitlines():
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        names = set(re.findall(r"`([\w.]+)`", cells[1])) if len(cells) == 3 else set()
+        if names:
+            rows[re.sub(r"\*\*(.*?)\*\*.*", r"\1", cells[0])] = names
+    return rows
+
+
+def test_contributing_names_every_module_in_one_layer_and_the_floor_as_guarded():
+    table = layer_table((PACKAGE.parent / "CONTRIBUTING.md").read_text())
+    listed = [name for names in table.values() for name in names]
+    modules = {module_name(path).split(".")[0] for path in package_sources()} - {""}
+    assert sorted(listed) == sorted(set(listed)), "a module stands in two layers"
+    assert set(listed) == modules - {"__init__"}, "CONTRIBUTING.md's layer table does not match rcm_edu/"
+    assert table["floor"] == set(FLOOR)
 
 
 # --- each guard can fail ---------------------------------------------------------------------------------------
