@@ -33,7 +33,7 @@ from threadpoolctl import threadpool_limits
 from .errors import InputError, InputTypeError, TrainingDataError
 from .kinematics import tip_position
 from .params import RCMParams
-from .validation import as_vectors, default, describe, flag, integer, real
+from .validation import as_vectors, default, describe, first_bad, flag, integer, real
 
 #: The documented accuracy of :class:`LearnedIK` with its default settings, trained on the
 #: training part of ``sample_workspace(20_000, seed=0).split(0.2, seed=0)``: the median
@@ -354,9 +354,9 @@ class LearnedIK:
             raise InputError(f"evaluate needs a held-out Dataset (see Dataset.split), got {type(test)}")
         seen = np.array([row.tobytes() in self._training_rows for row in test.p])
         if seen.any():
-            first = int(np.argmax(seen))
+            first, place = first_bad(seen, "test.p")
             raise TrainingDataError(
-                f"test.p[{first}] = {np.round(test.p[first], 4).tolist()} m is a training input "
+                f"{place} = {np.round(test.p[first], 4).tolist()} m is a training input "
                 f"({int(seen.sum())} of {len(test)} test samples are): evaluate on held-out data only"
             )
         q_pred = self.predict(test.p)

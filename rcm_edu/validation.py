@@ -10,7 +10,8 @@ Each check returns the value converted (a ``float``, an ``int``, a float array) 
   its range or of the wrong shape.
 
 Both are ``ValueError``\\ s. Messages say what is wrong, where (``where``: the function or class
-that was given the argument, e.g. ``"Teleop.command"``) and by how much.
+that was given the argument, e.g. ``"Teleop.command"``) and by how much; :func:`first_bad` names the
+first bad element of a batch the same way in every message (``p[2]``, ``... at index 2``).
 
 The package's limits on work per call are here too: :data:`MAX_IMAGE_SIDE` and
 :data:`MAX_IMAGE_PIXELS` for anything that renders, :data:`MAX_MOTION_TIME` for a simulated motion.
