@@ -44,10 +44,10 @@ test: $(STAMP)
 # running the floor's doctests and the tests that need nothing more. CORE_MODULES is tests/test_structure.py's FLOOR
 # (a module NAME.py or a package NAME, below rcm_edu/).
 CORE_VENV := .venv-core
-CORE_MODULES := errors.py validation.py params.py _generated.py symbolic.py kinematics.py camera.py scene.py linkage.py \
-  robot.py control.py
+CORE_MODULES := errors.py validation.py params.py _generated.py symbolic.py kinematics.py camera.py frame.py frustum.py \
+  scene.py linkage.py robot.py control
 CORE_TESTS := tests/test_kinematics.py tests/test_symbolic.py tests/test_params.py tests/test_linkage.py \
-  tests/test_scene.py tests/test_structure.py
+  tests/test_structure.py
 
 $(CORE_VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(CORE_VENV)/bin/python || $(PYTHON) -m venv $(CORE_VENV)
