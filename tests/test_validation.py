@@ -48,8 +48,9 @@ from rcm_edu import (
 from rcm_edu.app import centre_pixel, css_to_pixel
 from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError, UnreachableError
 from rcm_edu.frustum import pinhole_from_projection, projection_matrix, view_matrix
+from rcm_edu.jog import JogStepper, camera_velocity, damping
 from rcm_edu.scene import cast_rays
-from rcm_edu.teleop import attach, camera_velocity, damping
+from rcm_edu.teleop import attach
 
 P = RCMParams()
 HOME = list(P.home)
@@ -360,13 +361,34 @@ CASES = [
     ("cast_rays(origins)", "origins", BAD_VECTOR, lambda w, x: cast_rays(w["sim"].scene, x, [0.0, 0.0, -1.0])),
     ("cast_rays(directions)", "directions", BAD_VECTOR + [[0.0, 0.0, 0.0], [[0.0, 0.0, 1.0]] * 3],
      lambda w, x: cast_rays(w["sim"].scene, [[0.0, 0.0, 0.3]] * 2, x)),
+    # --- Teleop's seams and rcm_edu.jog (issue 15): the stepper is the world's teleop's
+    ("Teleop.follow(getter)", "getter", ["x", 1, None, lambda: "x"], lambda w, x: w["teleop"].follow(x)),
+    ("Teleop.mode", "mode", ["x", "Tip", 1, None, True], lambda w, x: setattr(w["teleop"], "mode", x)),
+    ("Teleop.press(key)", "key", [1, None, True, b"w", ["w"]], lambda w, x: w["teleop"].press(x)),
+    ("Teleop.press(repeat)", "repeat", [1, "yes", None], lambda w, x: w["teleop"].press("x", x)),
+    ("Teleop.release(key)", "key", [1, True, b"w", ["w"]], lambda w, x: w["teleop"].release(x)),
+    ("JogStepper(sim)", "sim", BAD_OBJECT + [None], lambda w, x: rcm_edu.jog.JogStepper(x)),
+    ("JogStepper(servo)", "servo", ["x", 1, True, control.PDGravity],
+     lambda w, x: rcm_edu.jog.JogStepper(w["sim"], servo=x)),
+    ("JogStepper(blocked)", "blocked", ["x", 1, True], lambda w, x: rcm_edu.jog.JogStepper(w["sim"], blocked=x)),
+    ("JogStepper.step(v_tip)", "v_tip", BAD_VECTOR, lambda w, x: w["teleop"].stepper.step(x, 0.05)),
+    ("JogStepper.step(dt)", "dt", BAD_POSITIVE + [2.0, 1e-4], lambda w, x: w["teleop"].stepper.step([0.0] * 3, x)),
+    ("JogStepper.step_joints(qd)", "qd", BAD_VECTOR, lambda w, x: w["teleop"].stepper.step_joints(x, 0.05)),
+    ("JogStepper.step_joints(dt)", "dt", BAD_POSITIVE + [2.0],
+     lambda w, x: w["teleop"].stepper.step_joints([0.0] * 3, x)),
+    ("JogStepper.play_home(dt)", "dt", BAD_POSITIVE + [2.0], lambda w, x: w["teleop"].stepper.play_home(x)),
+    ("JogStepper.home(dt)", "dt", BAD_POSITIVE + [2.0], lambda w, x: w["teleop"].stepper.home(x)),
+    ("JogStepper.follow(getter)", "getter", ["x", 1, None, lambda: "x"], lambda w, x: w["teleop"].stepper.follow(x)),
+    ("JogStepper.sim", "sim", BAD_OBJECT + [None], lambda w, x: setattr(w["teleop"].stepper, "sim", x)),
+    ("check_dt(dt)", "dt", BAD_POSITIVE + [2.0, 1e-4], lambda w, x: rcm_edu.jog.check_dt(x, "check_dt")),
 ]
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.
 NO_ARGUMENT = {
     # click's (u, v) are refused as results: see below
     "ClickApp": {"click", "home", "refresh", "close", "busy", "look_from_home", "home_view"},
-    "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving"},
+    "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving", "params", "running", "start_home"},
+    "JogStepper": {"reference", "pause_reason", "plan_home", "homing", "cancel_home", "params"},
     "RCMSim": {"tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
                "model", "client"},
     "RobotModel": {"close", "closed", "client"},
@@ -438,7 +460,7 @@ def test_the_table_covers_every_public_name():
             assert issubclass(obj, ValueError), name  # the error classes: caught by one except ValueError
             continue
         assert name in labels, f"rcm_edu.{name} has no row in the table"
-    for cls in (ClickApp, Teleop, RCMSim, RobotModel, Viewer, Frame, PinholeCamera):
+    for cls in (ClickApp, Teleop, JogStepper, RCMSim, RobotModel, Viewer, Frame, PinholeCamera):
         public = {n for n, _ in inspect.getmembers(cls) if not n.startswith("_")}
         fields = set(getattr(cls, "__dataclass_fields__", {}))
         missing = {n for n in public - fields if f"{cls.__name__}.{n}" not in methods} - NO_ARGUMENT[cls.__name__]
@@ -561,7 +583,7 @@ def test_a_float_is_not_an_image_size():
 def test_objects_of_the_wrong_type_are_named(world):
     with pytest.raises(InputTypeError, match=r"ik: params must be a RCMParams, got str 'x'"):
         ik(TARGET, params="x")
-    with pytest.raises(InputTypeError, match=r"pixel_to_world: camera must be a PinholeCamera, got NoneType None"):
+    with pytest.raises(InputTypeError, match=r"pixel_to_world: camera must be a Camera, got NoneType None"):
         pixel_to_world(1, 2, 0.3, None, T_HOME)
     with pytest.raises(InputTypeError, match=r"Viewer: params must be a RCMParams, got str 'x'"):
         Viewer(params="x")
