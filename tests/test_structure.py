@@ -32,7 +32,7 @@ REPEAT_LINES = 6
 GENERATED = {"_generated.py"}
 
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
-#: Classes longer than MAX_CLASS_LINES on main at 1294908, with their length then (lines): each may shrink, not grow.
+#: Classes longer than MAX_CLASS_LINES on main at 0e456d6, with their length then (lines): each may shrink, not grow.
 LONG_CLASSES = {
     "app.py:ClickApp": 663,  # branch pipeline: the click pipeline leaves the widget shell
     "sim.py:RCMSim": 499,  # branch pipeline (joint waypoints); control and camera have landed
@@ -40,12 +40,12 @@ LONG_CLASSES = {
 }
 
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
-#: Repeated blocks on main at 1294908 ("file ~ file: first line" -> lines in the block): each may shrink, not grow.
+#: Repeated blocks on main at 0e456d6 ("file ~ file: first line" -> lines in the block): each may shrink, not grow.
 REPEATED_BLOCKS = {
     "app.py ~ app.py: self._begin()": 8,  # ClickApp's two motion drivers (branch pipeline: one driver)
 }
 
-#: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (ARCHITECTURE.md). A package
+#: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (CONTRIBUTING.md). A package
 #: named here (rcm_edu/NAME/) brings all its modules.
 FLOOR = ("errors", "validation", "params", "_generated", "symbolic", "kinematics", "camera", "frame", "frustum",
          "scene", "linkage", "robot", "control")
