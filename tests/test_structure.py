@@ -222,10 +222,10 @@ def test_no_class_is_longer_than_the_limit_but_the_allowlisted_ones():
 
 def test_no_block_of_code_is_repeated_but_the_allowlisted_ones():
     sources = {name: text for name, text in package_sources().items() if name not in GENERATED}
-    found = {}
-    for block in repeated_blocks(sources):
+    blocks, found = repeated_blocks(sources), {}
+    for block in blocks:
         found[block.key] = max(found.get(block.key, 0), block.lines)
-    places = [f"  {b.file_a}:{b.first_a} ~ {b.file_b}:{b.first_b} ({b.lines} lines)" for b in repeated_blocks(sources)]
+    places = [f"  {b.file_a}:{b.first_a} ~ {b.file_b}:{b.first_b} ({b.lines} lines)" for b in blocks]
     problems = allowlist_problems(found, REPEATED_BLOCKS, "repeated block")
     assert not problems, "\n".join(problems + ["all repeated blocks:"] + places)
 
