@@ -1,10 +1,17 @@
-"""The robot in 3-D in the browser: a meshcat scene served on 127.0.0.1 only.
+"""The robot in 3-D in the browser: a meshcat scene, over the notebook's widget connection or a loopback server.
 
 :class:`Viewer` draws the RCM robot (base, yaw link, the double-parallelogram linkage of
 :mod:`rcm_edu.linkage`, needle and tip), the remote centre as a red point, the world, tip and
 camera frames as triads, the camera's frustum, the table and targets of a
 :class:`rcm_edu.scene.Scene` (the same geometry PyBullet builds its world from), a marker for a
 clicked point and a trail of the tip's path. World frame {W}, metres.
+
+Two transports carry the same meshcat commands to meshcat's browser viewer. ``"widget"``
+(:mod:`rcm_edu.viewer_widget`): a widget the notebook displays, over the connection the notebook
+already has, so it works wherever the notebook does (JupyterHub, Binder, an SSH tunnel to Jupyter's
+port, Voilà) and opens no port; the kernel keeps the scene, so every page that shows the widget
+shows all of it. ``"server"``: a meshcat page at :attr:`Viewer.url`, for scripts. ``"auto"``
+(the default) picks ``"widget"`` in a kernel with widgets (:func:`choose_transport`).
 
 The server: one per Python process (kernel), shared by its viewers and stopped when the last
 one closes, at interpreter exit, or when the process dies (the server checks that its parent
@@ -27,7 +34,9 @@ same line through the remote centre.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import html
+import importlib.util
 import logging
 import os
 import selectors
@@ -72,6 +81,8 @@ POLL_MS = 100
 MAX_TRAIL_LENGTH = 1_000_000
 #: Root of everything this module draws in the meshcat tree.
 ROOT = "/rcm_edu"
+#: The transports a Viewer takes ("auto" picks one of the other two: :func:`choose_transport`).
+TRANSPORTS = ("auto", "widget", "server")
 
 # Drawing sizes (m) and colours (RGBA, 0..1). Only the look: the geometry is in RCMParams.
 BAR = 0.012  # link bars: height in the plane of motion
@@ -294,6 +305,71 @@ class _ServerGone(Exception):
     """The meshcat server has exited or stopped answering."""
 
 
+class _WidgetWindow:
+    """The window a :class:`meshcat.Visualizer` sends its commands to, in widget mode: a :class:`ViewerWidget`.
+
+    Inside :meth:`batch`, commands are collected and go to the page as one message at the end.
+    """
+
+    gone = ""  # a widget has no server to lose
+
+    def __init__(self, widget):
+        self.widget = widget
+        self._batch: list | None = None
+
+    def send(self, command) -> None:
+        data = command.lower()
+        item = (data["type"], data["path"], umsgpack.packb(data))
+        if self._batch is not None:
+            self._batch.append(item)
+        else:
+            self.widget.send_commands([item])
+
+    @contextlib.contextmanager
+    def batch(self):
+        if self._batch is not None:  # already inside one: it sends
+            yield
+            return
+        self._batch = []
+        try:
+            yield
+        finally:
+            batch, self._batch = self._batch, None
+            self.widget.send_commands(batch)
+
+    def get_scene(self) -> str:
+        return self.widget.tree.static_html()
+
+    def close(self) -> None:
+        self.widget.close()
+
+
+def choose_transport(transport: str = "auto") -> str:
+    """The transport a :class:`Viewer` uses: ``"widget"`` or ``"server"``, for ``"auto"`` the one that works here.
+
+    ``"auto"`` is ``"widget"`` when this process is a Jupyter kernel (ipykernel's shell is running: a frontend
+    with widgets may show them; one without shows the widget's one-line text) and ipywidgets and anywidget are
+    installed, else ``"server"`` (a script, a terminal IPython, a test run).
+
+    >>> choose_transport("server"), choose_transport("auto")  # no kernel runs these doctests
+    ('server', 'server')
+    """
+    if transport not in TRANSPORTS:
+        raise InputError(f"Viewer: transport must be one of {', '.join(map(repr, TRANSPORTS))}, got {transport!r}")
+    if transport != "auto":
+        return transport
+    return "widget" if in_kernel() and all(importlib.util.find_spec(m) for m in ("ipywidgets", "anywidget")) \
+        else "server"
+
+
+def in_kernel() -> bool:
+    """Whether this process is a Jupyter kernel (ipykernel's shell runs), without importing IPython if it is not."""
+    if "ipykernel" not in sys.modules:
+        return False
+    shell = sys.modules["IPython"].get_ipython() if "IPython" in sys.modules else None
+    return getattr(shell, "kernel", None) is not None
+
+
 # --------------------------------------------------------------------------------------------
 # Geometry helpers (pure numpy).
 
@@ -363,7 +439,7 @@ _LINKS = (
 
 
 class Viewer:
-    """The RCM robot in a meshcat scene, at :attr:`url` (http://127.0.0.1:PORT/static/).
+    """The RCM robot in a meshcat scene: a widget (:attr:`widget`) or a page at :attr:`url` (http://127.0.0.1:PORT/static/).
 
     Parameters
     ----------
@@ -374,16 +450,21 @@ class Viewer:
     camera : PinholeCamera or CameraSpec, optional
         The eye-in-hand camera whose frustum is drawn, as :class:`rcm_edu.RCMSim` takes it;
         default ``PinholeCamera.from_spec(CameraSpec())``.
+    transport : {"auto", "widget", "server"}
+        How the scene reaches the browser (:func:`choose_transport`; "auto": a widget in a Jupyter kernel, the
+        server elsewhere). A widget viewer has no port, server or URL.
     port : int
-        First web port tried, 1024 to 65535 if this process has no server yet (the next free one is used and
-        a warning logged when it is taken). Ignored when the server already runs.
+        Server mode: first web port tried, 1024 to 65535 if this process has no server yet (the next free one is
+        used and a warning logged when it is taken). Ignored when the server already runs, and in widget mode.
     frustum_depth : float
         Depth (m) to which the frustum is drawn.
     trail_length : int
         How many tip positions the trail keeps (the oldest are dropped).
 
     The viewer starts at ``params.home``. Close it with :meth:`close` or use it as a context
-    manager; the server stops with the process's last open viewer.
+    manager; the server stops with the process's last open viewer. A widget viewer keeps the whole
+    scene in the kernel (:class:`rcm_edu.viewer_widget.SceneTree`): every page showing the widget,
+    also one loaded later, shows it all; ``save_html`` writes it.
 
     >>> with Viewer() as viewer:
     ...     viewer.show([0.3, -1.0, 0.25])
@@ -392,7 +473,8 @@ class Viewer:
     """
 
     def __init__(self, params: RCMParams | None = None, scene: Scene | None = None, camera=None, *,
-                 port: int = DEFAULT_PORT, frustum_depth: float = 0.12, trail_length: int = 2000):
+                 transport: str = "auto", port: int = DEFAULT_PORT, frustum_depth: float = 0.12,
+                 trail_length: int = 2000):
         self.params = default(params, RCMParams, "params", "Viewer")
         self.scene = default_scene() if scene is None else instance(scene, Scene, "scene", "Viewer")
         instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", "Viewer")
@@ -403,21 +485,30 @@ class Viewer:
         port = integer(port, "port", "Viewer", low=1024, high=65535)
         self.frustum_depth = real(frustum_depth, "frustum_depth", "Viewer", low=0.0, low_open=True, unit="m")
         self.trail_length = integer(trail_length, "trail_length", "Viewer", low=2, high=MAX_TRAIL_LENGTH)
+        self.transport = choose_transport(instance(transport, str, "transport", "Viewer"))
         self._closed = True
         self._trail: list[np.ndarray] = []
         self._q = None
-        server = _acquire_server(port)
-        try:
-            window = _Window(server)
-        except BaseException:
-            _release_server(server)
-            raise
-        self._server, self._window = server, window
+        self._server = None
+        if self.transport == "widget":
+            from .viewer_widget import ViewerWidget
+
+            window = _WidgetWindow(ViewerWidget())
+        else:
+            server = _acquire_server(port)
+            try:
+                window = _Window(server)
+            except BaseException:
+                _release_server(server)
+                raise
+            self._server = server
+        self._window = window
         self._vis = Visualizer(window=window)
         self._closed = False
         try:
-            self._draw_static()
-            self.show(self.params.home)
+            with self._batch():
+                self._draw_static()
+                self.show(self.params.home)
         except BaseException:
             self.close()
             raise
@@ -425,14 +516,24 @@ class Viewer:
     # -- public ---------------------------------------------------------------------------
 
     @property
-    def port_note(self) -> str:
-        """Why the server is not on the port asked for ("" when it is); :meth:`cell` shows it too."""
-        return self._server.note
+    def widget(self):
+        """What a notebook displays in widget mode (a :class:`~rcm_edu.viewer_widget.ViewerWidget`); None otherwise."""
+        return self._window.widget if self.transport == "widget" else None
 
     @property
-    def url(self) -> str:
-        """The viewer's page, ``http://127.0.0.1:PORT/static/``."""
-        return self._server.web_url
+    def port(self) -> int | None:
+        """The server's web port (127.0.0.1); None in widget mode."""
+        return None if self._server is None else self._server.port
+
+    @property
+    def port_note(self) -> str | None:
+        """Why the server is not on the port asked for ("" when it is; None in widget mode); :meth:`cell` shows it."""
+        return None if self._server is None else self._server.note
+
+    @property
+    def url(self) -> str | None:
+        """The viewer's page, ``http://127.0.0.1:PORT/static/``; None in widget mode."""
+        return None if self._server is None else self._server.web_url
 
     @property
     def offline(self) -> str:
@@ -444,9 +545,9 @@ class Viewer:
         return self._window.gone
 
     @property
-    def server_pid(self) -> int:
-        """The process id of the meshcat server this viewer talks to."""
-        return self._server.pid
+    def server_pid(self) -> int | None:
+        """The process id of the meshcat server this viewer talks to; None in widget mode."""
+        return None if self._server is None else self._server.pid
 
     @property
     def q(self) -> np.ndarray:
@@ -467,10 +568,11 @@ class Viewer:
         self._check_open()
         q = self._check_pose(q)
         transforms = self._moving_transforms(q)
-        for path, T in transforms.items():
-            self._vis[path].set_transform(T)
-        self._q = q
-        self._extend_trail(transforms[f"{ROOT}/needle"][:3, 3][None, :])
+        with self._batch():  # widget mode: one message
+            for path, T in transforms.items():
+                self._vis[path].set_transform(T)
+            self._q = q
+            self._extend_trail(transforms[f"{ROOT}/needle"][:3, 3][None, :])
 
     def play(self, trajectory, dt: float = 1 / 30, repetitions: int = 1) -> None:
         """Play a joint trajectory (N, 3), one pose every ``dt`` seconds, as a meshcat animation.
@@ -491,11 +593,12 @@ class Viewer:
             with animation.at_frame(self._vis, i) as frame:
                 for path, T in transforms.items():
                     _animate_transform(frame[path], T)
-        for path, T in frames[-1].items():  # the static scene: where the clip ends
-            self._vis[path].set_transform(T)
-        self._q = qs[-1]
-        self._vis.set_animation(animation, play=True, repetitions=int(repetitions))
-        self._extend_trail(np.array([f[f"{ROOT}/needle"][:3, 3] for f in frames]))
+        with self._batch():
+            for path, T in frames[-1].items():  # the static scene: where the clip ends
+                self._vis[path].set_transform(T)
+            self._q = qs[-1]
+            self._vis.set_animation(animation, play=True, repetitions=int(repetitions))
+            self._extend_trail(np.array([f[f"{ROOT}/needle"][:3, 3] for f in frames]))
 
     def set_targets(self, targets) -> None:
         """Replace the drawn targets by ``targets``, a sequence of :class:`rcm_edu.scene.Box` / ``Sphere``."""
@@ -508,9 +611,10 @@ class Viewer:
             if not isinstance(t, (Box, Sphere)):
                 raise InputTypeError(f"Viewer.set_targets: targets must be rcm_edu.scene.Box or Sphere objects, "
                                      f"got {type(t).__name__}")
-        self._vis[f"{ROOT}/targets"].delete()
-        for t in targets:
-            self._draw_shape(f"{ROOT}/targets/{_path_name(t.name)}", t)
+        with self._batch():
+            self._vis[f"{ROOT}/targets"].delete()
+            for t in targets:
+                self._draw_shape(f"{ROOT}/targets/{_path_name(t.name)}", t)
         self.scene = Scene(self.scene.table, targets)
 
     def mark_point(self, p) -> None:
@@ -520,8 +624,9 @@ class Viewer:
         if p.shape != (3,):
             raise InputError(f"p must be one point of shape (3,), got shape {p.shape}")
         marker = self._vis[f"{ROOT}/marker"]
-        marker.set_transform(_translation(p))
-        marker.set_property("visible", True)
+        with self._batch():
+            marker.set_transform(_translation(p))
+            marker.set_property("visible", True)
 
     def clear_mark(self) -> None:
         """Hide the clicked-point marker."""
@@ -535,24 +640,29 @@ class Viewer:
         self._vis[f"{ROOT}/trail"].delete()
 
     def cell(self, height: int = 420, static: bool | None = None):
-        """The view for a JupyterLab cell: an iframe of the live page :attr:`url`, or a static snapshot.
+        """The view for a notebook cell: the live :attr:`widget`, an iframe of the live page :attr:`url`, or a snapshot.
 
-        The live page is served on 127.0.0.1 by this kernel's machine, so the browser must run
-        there too. Behind JupyterHub or Binder it does not (and meshcat 0.3.2's page opens its
+        Widget mode: the widget, ``height`` px high, live wherever the notebook is (``static=True``: the
+        snapshot instead). Server mode: the live page is served on 127.0.0.1 by this kernel's machine, so the
+        browser must run there too. Behind JupyterHub or Binder it does not (and meshcat 0.3.2's page opens its
         websocket at the server's root, which a hub's path-based proxy cannot forward): there
         ``static`` defaults to True and the cell shows :meth:`static_html`, the scene as it is now,
         re-drawn each time the cell runs. Make it the cell's last expression; its output carries
-        the URL, so a notebook checked by nbval marks the cell ``# NBVAL_IGNORE_OUTPUT``.
+        the URL or the widget's id, so a notebook checked by nbval marks the cell ``# NBVAL_IGNORE_OUTPUT``.
         """
         from IPython.display import HTML, IFrame
 
         self._check_open()
         height = integer(height, "height", "Viewer.cell", low=1, high=10_000, unit="px")
+        if static is not None:
+            static = flag(static, "static", "Viewer.cell")
+        if self.transport == "widget" and not static:
+            self.widget.height = height
+            return self.widget
         if self.offline:
             return HTML(f"<p>The 3-D view is off: {html.escape(self.offline)}.</p>")
         if static is None:
             static = behind_a_hub()
-        static = flag(static, "static", "Viewer.cell")
         if static:
             page = html.escape(self.static_html(), quote=True)
             frame = f'<iframe srcdoc="{page}" style="width: 100%; height: {int(height)}px; border: 0"></iframe>'
@@ -574,12 +684,13 @@ class Viewer:
         return path
 
     def close(self) -> None:
-        """Disconnect; the server stops if this was the process's last open viewer. Idempotent."""
+        """Disconnect (widget mode: close the widget and its views); a server stops with its last viewer. Idempotent."""
         if self._closed:
             return
         self._closed = True
         self._window.close()
-        _release_server(self._server)
+        if self._server is not None:
+            _release_server(self._server)
 
     def __enter__(self) -> Viewer:
         return self
@@ -588,10 +699,14 @@ class Viewer:
         self.close()
 
     def __repr__(self) -> str:
-        state = "closed" if self._closed else self.url
+        state = "closed" if self._closed else self.url or "widget"
         return f"<rcm_edu.Viewer {state}>"
 
     # -- internals ------------------------------------------------------------------------
+
+    def _batch(self):
+        """A context in which widget mode collects the commands sent and sends them as one message at its end."""
+        return self._window.batch() if self.transport == "widget" else contextlib.nullcontext()
 
     def _check_open(self) -> None:
         if self._closed:

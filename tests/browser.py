@@ -311,3 +311,31 @@ def _answers(url: str) -> bool:
         return True
     except OSError:
         return False
+
+
+@contextlib.contextmanager
+def lab_server_under_prefix(root_dir, workdir, base_url: str = "/user/student/",
+                            timeout: float = 120.0) -> Iterator[str]:
+    """:func:`lab_server` under a hub-like URL prefix (``--ServerApp.base_url``): yields ``...PREFIX/lab?token=``.
+
+    JupyterHub serves each user's Lab under such a prefix; a page that assumes the server's root breaks there.
+    """
+    import sys
+
+    from rcm_edu.course import TEST_MODE_VARIABLE
+
+    workdir = Path(workdir)
+    lab = Path(sys.executable).with_name("jupyter-lab")
+    token = secrets.token_hex(16)
+    root = ["--allow-root"] if os.geteuid() == 0 else []
+
+    def command(port):
+        return [str(lab), "--no-browser", "--ip=127.0.0.1", f"--port={port}", "--port-retries=0",
+                f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={root_dir}",
+                f"--ServerApp.base_url={base_url}", "--LabApp.expose_app_in_browser=True", *root]
+
+    env = {**os.environ, "HOME": str(workdir)}
+    env.pop("JUPYTER_CONFIG_DIR", None)
+    env.pop(TEST_MODE_VARIABLE, None)
+    with _server("jupyter-lab", command, workdir / "lab.log", env, root_dir, timeout, stop_timeout=60) as url:
+        yield f"{url}{base_url.rstrip('/')}/lab?token={token}"

@@ -1,0 +1,131 @@
+"""The widget transport in a real browser: JupyterLab under a hub-like prefix, meshcat's viewer in a widget.
+
+The kernel's viewer (``rcm_edu.Viewer()``, "auto") is a widget: its canvas draws the scene with WebGL,
+follows ``show(q)``, the kernel opens no port beyond its connection file's and starts no meshcat server,
+and a page reload shows the same scene (the kernel replays it). Under CI these tests must run.
+"""
+
+import json
+
+import nbformat
+import numpy as np
+import psutil
+import pytest
+from browser import (
+    browser_page,
+    count_near,
+    lab_server_under_prefix,
+    open_in_lab,
+    require_chromium,
+    run_cell_in_lab,
+    screenshot,
+    wait_for,
+)
+from test_browser_viz import drawn, rgb255
+
+from rcm_edu import viz
+
+pytestmark = pytest.mark.slow  # a real browser and JupyterLab: `make test-slow`
+
+VIEWPORT = (1200, 900)
+PREFIX = "/user/student/"
+POSE = [2.0, -0.4, 0.40]
+MARK = [0.0, 0.0, 0.03]
+CELLS = [
+    "import json, os, ipykernel\n"
+    "print(json.dumps({'pid': os.getpid(), 'connection_file': ipykernel.get_connection_file()}))",
+    "import rcm_edu\nviewer = rcm_edu.Viewer()\nprint(json.dumps({'transport': viewer.transport, 'url': viewer.url}))",
+    "viewer.widget",
+    f"viewer.show({POSE})",
+    f"viewer.mark_point({MARK})",
+]
+CANVAS = ".rcm-edu-view3d canvas"
+
+#: JavaScript: the text a cell printed (its stream outputs).
+CELL_TEXT = """(i) => window.jupyterapp.shell.currentWidget.content.widgets[i].model.outputs.toJSON()
+    .filter(o => o.output_type === "stream").map(o => o.text).join("")"""
+#: JavaScript: whether the current notebook has unsaved changes.
+DIRTY = "() => window.jupyterapp.shell.currentWidget.context.model.dirty"
+
+
+def changed_share(a: np.ndarray, b: np.ndarray) -> float:
+    """The share of pixels whose colour differs by more than 40 (of 255) in some channel."""
+    return float((np.abs(a.astype(int) - b.astype(int)).max(axis=-1) > 40).mean())
+
+
+def marker_pixels(image: np.ndarray) -> int:
+    return count_near(image, rgb255(viz.MARKER_RGBA), tol=30)
+
+
+def kernel_listening_ports(pid: int) -> set[int]:
+    """The TCP/UDP ports the kernel process or any of its descendants listens on (or has bound, for UDP)."""
+    ports = set()
+    for proc in [psutil.Process(pid), *psutil.Process(pid).children(recursive=True)]:
+        for c in proc.net_connections(kind="inet"):
+            if c.status == psutil.CONN_LISTEN or (c.status == psutil.CONN_NONE and not c.raddr):
+                ports.add(c.laddr.port)
+    return ports
+
+
+@pytest.fixture
+def lab(tmp_path):
+    require_chromium()
+    root = tmp_path / "root"
+    root.mkdir()
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in CELLS])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, root / "view.ipynb")
+    with lab_server_under_prefix(root, tmp_path, base_url=PREFIX) as url:
+        yield url
+
+
+@pytest.mark.timeout(600)
+def test_the_widget_view_draws_follows_show_opens_no_port_and_survives_a_reload(lab):
+    assert f"127.0.0.1:{lab.split(':')[2].split('/')[0]}{PREFIX}lab?" in lab
+    with browser_page(VIEWPORT) as page:
+        open_in_lab(page, lab, "view.ipynb")
+        run_cell_in_lab(page, 0)
+        kernel = json.loads(page.evaluate(CELL_TEXT, 0))
+        # Before rcm_edu: the kernel's own ports (its connection file's, and ipykernel's IOPub pipe on loopback).
+        before_rcm_edu = kernel_listening_ports(kernel["pid"])
+        run_cell_in_lab(page, 1)
+        viewer = json.loads(page.evaluate(CELL_TEXT, 1))
+        assert viewer == {"transport": "widget", "url": None}
+        run_cell_in_lab(page, 2)
+        canvas = page.locator(CANVAS).first
+        canvas.wait_for(state="visible", timeout=120_000)
+        canvas.scroll_into_view_if_needed()
+        home = wait_for(lambda: shot if drawn(shot := screenshot(canvas)) else None,
+                        timeout=120, interval=0.5, message="the scene's colours on the widget's canvas")
+
+        # (c) No server: the kernel starts no process, and listens on no port it did not before rcm_edu came.
+        assert [p.cmdline() for p in psutil.Process(kernel["pid"]).children(recursive=True)] == []
+        assert not [p.pid for p in psutil.process_iter(["cmdline"]) if "meshcat" in " ".join(p.info["cmdline"] or ())]
+        with open(kernel["connection_file"]) as f:
+            connection = json.load(f)
+        ports = {connection[k] for k in ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port")}
+        assert ports <= before_rcm_edu and len(before_rcm_edu - ports) <= 1  # the IOPub pipe
+        assert kernel_listening_ports(kernel["pid"]) <= before_rcm_edu
+
+        # (b) The view follows show(q) from the kernel: the robot moves.
+        run_cell_in_lab(page, 3)
+        moved = wait_for(lambda: shot if changed_share(shot := screenshot(canvas), home) > 0.002 and drawn(shot)
+                         else None, timeout=60, interval=0.3, message="the canvas to show the new pose")
+        assert marker_pixels(moved) < 3  # the marker is hidden until mark_point
+        run_cell_in_lab(page, 4)
+        before = wait_for(lambda: shot if marker_pixels(shot := screenshot(canvas)) >= 3 else None,
+                          timeout=60, interval=0.3, message="the orange marker")
+
+        # (d) A reload (the notebook saved, so the output holding the widget comes back) shows the same scene.
+        page.evaluate("() => window.jupyterapp.commands.execute('docmanager:save')")
+        wait_for(lambda: not page.evaluate(DIRTY), timeout=60, interval=0.3, message="the notebook to be saved")
+        page.reload()
+        page.wait_for_function("() => window.jupyterapp && window.jupyterapp.shell.currentWidget", timeout=120_000)
+        canvas = page.locator(CANVAS).first
+        canvas.wait_for(state="visible", timeout=120_000)
+        canvas.scroll_into_view_if_needed()
+        after = wait_for(lambda: shot if (drawn(shot := screenshot(canvas)) and marker_pixels(shot) >= 3
+                                          and shot.shape == before.shape and changed_share(shot, before) < 0.002)
+                         else None, timeout=120, interval=0.5, message="the reloaded page to show the same scene")
+        # The comparison can fail: the home pose differs from the scene shown before the reload.
+        assert changed_share(after, home) > 0.002
