@@ -15,6 +15,7 @@ view, and keeps it (``viewer_widget.js``).
 from __future__ import annotations
 
 import base64
+import importlib.util
 import itertools
 import json
 from importlib import metadata
@@ -23,12 +24,11 @@ from pathlib import Path
 import anywidget
 import traitlets
 import umsgpack
-from meshcat.servers.zmqserver import VIEWER_ROOT
 
 from .errors import InputError
 
-#: meshcat's browser viewer, as the meshcat package ships it.
-BUNDLE = Path(VIEWER_ROOT) / "main.min.js"
+#: meshcat's browser viewer, as the meshcat package ships it (found without importing meshcat).
+BUNDLE = Path(importlib.util.find_spec("meshcat").submodule_search_locations[0]) / "viewer" / "dist" / "main.min.js"
 #: The commands a tree keeps; others (controls, images) are not part of the scene.
 SCENE_COMMANDS = ("set_object", "set_transform", "set_property", "set_animation", "delete")
 #: What a frontend without widgets shows instead of the view (one line).
