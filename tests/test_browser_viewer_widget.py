@@ -23,6 +23,7 @@ from browser import (
 )
 from test_browser_viz import drawn, rgb255
 
+import rcm_edu
 from rcm_edu import viz
 
 pytestmark = pytest.mark.slow  # a real browser and JupyterLab: `make test-slow`
@@ -129,3 +130,21 @@ def test_the_widget_view_draws_follows_show_opens_no_port_and_survives_a_reload(
                          else None, timeout=120, interval=0.5, message="the reloaded page to show the same scene")
         # The comparison can fail: the home pose differs from the scene shown before the reload.
         assert changed_share(after, home) > 0.002
+
+
+def test_save_html_of_a_widget_viewer_draws_the_scene_in_a_browser(tmp_path):
+    require_chromium()
+    with rcm_edu.Viewer(transport="widget") as viewer:
+        viewer.mark_point(MARK)
+        home = viewer.save_html(tmp_path / "home.html")
+        viewer.show(POSE)
+        moved = viewer.save_html(tmp_path / "moved.html")
+    with browser_page((800, 600)) as page:
+        shots = []
+        for path in (home, moved):
+            page.goto(path.as_uri())
+            canvas = page.locator("canvas").first
+            canvas.wait_for(state="visible", timeout=60_000)
+            shots.append(wait_for(lambda c=canvas: shot if drawn(shot := screenshot(c)) and marker_pixels(shot) >= 3
+                                  else None, timeout=60, interval=0.3, message=f"{path.name} to draw the scene"))
+    assert changed_share(*shots) > 0.002  # each page shows its own pose

@@ -333,6 +333,8 @@ CASES = [
     ("Viewer.cell(height)", "height", BAD_INT + [0], lambda w, x: w["viewer"].cell(height=x)),
     ("Viewer.cell(static)", "static", [1, "yes"], lambda w, x: w["viewer"].cell(static=x)),
     ("Viewer.save_html(path)", "path", [None, 1, True], lambda w, x: w["viewer"].save_html(x)),
+    # --- Viewer's transport (issue 14)
+    ("Viewer(transport)", "transport", [None, 1, True, "zmq", "", "Widget"], lambda w, x: Viewer(transport=x)),
 ]
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.
@@ -344,7 +346,7 @@ NO_ARGUMENT = {
                "model", "client"},
     "RobotModel": {"close", "closed", "client"},
     "Viewer": {"clear_mark", "clear_trail", "static_html", "close", "port_note", "url", "server_pid", "q", "trail",
-               "offline"},
+               "offline", "port", "widget"},
     "Frame": {"surface", "pixel_to_world"},
     "PinholeCamera": {"K", "fov_x_deg", "fov_y_deg", "projection_matrix", "pixel_grid", "pixel_to_camera"},
 }
