@@ -19,6 +19,7 @@ from browser import (
     require_chromium,
     run_cell_in_lab,
     screenshot,
+    voila_server,
     wait_for,
 )
 from test_browser_viz import drawn, rgb255
@@ -148,3 +149,21 @@ def test_save_html_of_a_widget_viewer_draws_the_scene_in_a_browser(tmp_path):
             shots.append(wait_for(lambda c=canvas: shot if drawn(shot := screenshot(c)) and marker_pixels(shot) >= 3
                                   else None, timeout=60, interval=0.3, message=f"{path.name} to draw the scene"))
     assert changed_share(*shots) > 0.002  # each page shows its own pose
+
+
+@pytest.mark.timeout(300)
+def test_in_voila_the_widget_view_shows_what_was_drawn_before_the_page_loaded(tmp_path):
+    """Voilà runs every cell before it sends the page: the marker and pose come from the kernel's replay."""
+    require_chromium()
+    notebook = tmp_path / "view.ipynb"
+    cells = ["import rcm_edu\nviewer = rcm_edu.Viewer()\nassert viewer.transport == 'widget'\n"
+             f"viewer.show({POSE})\nviewer.mark_point({MARK})\nviewer.widget"]
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(c) for c in cells])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, notebook)
+    with voila_server(notebook, tmp_path) as url, browser_page(VIEWPORT) as page:
+        page.goto(url, timeout=120_000)
+        canvas = page.locator(CANVAS).first
+        canvas.wait_for(state="visible", timeout=120_000)
+        wait_for(lambda: drawn(shot := screenshot(canvas)) and marker_pixels(shot) >= 3, timeout=120, interval=0.5,
+                 message="the scene and the marker in Voilà")
