@@ -33,6 +33,7 @@ VIEWPORT = (1200, 900)
 PREFIX = "/user/student/"
 POSE = [2.0, -0.4, 0.40]
 MARK = [0.0, 0.0, 0.03]
+POSE_2 = [-1.0, -1.2, 0.30]
 CELLS = [
     "import json, os, ipykernel\n"
     "print(json.dumps({'pid': os.getpid(), 'connection_file': ipykernel.get_connection_file()}))",
@@ -40,6 +41,10 @@ CELLS = [
     "viewer.widget",
     f"viewer.show({POSE})",
     f"viewer.mark_point({MARK})",
+    # More commands than a page keeps in its log before it asks for the scene again, then a second view.
+    "import numpy as np\nfor t in np.linspace(0, 1, 600):\n"
+    f"    viewer.show(np.array({POSE}) + t * (np.array({POSE_2}) - np.array({POSE})))",
+    "viewer.widget",
 ]
 CANVAS = ".rcm-edu-view3d canvas"
 
@@ -131,6 +136,17 @@ def test_the_widget_view_draws_follows_show_opens_no_port_and_survives_a_reload(
                          else None, timeout=120, interval=0.5, message="the reloaded page to show the same scene")
         # The comparison can fail: the home pose differs from the scene shown before the reload.
         assert changed_share(after, home) > 0.002
+
+        # A second view of the same widget, after the page has compacted its log, shows what the first shows.
+        run_cell_in_lab(page, 5)
+        first = wait_for(lambda: shot if changed_share(shot := screenshot(canvas), after) > 0.002 else None,
+                         timeout=60, interval=0.3, message="the first view to show the last pose")
+        run_cell_in_lab(page, 6)
+        second = page.locator(CANVAS).nth(1)
+        second.wait_for(state="visible", timeout=60_000)
+        second.scroll_into_view_if_needed()
+        wait_for(lambda: (shot := screenshot(second)).shape == first.shape and changed_share(shot, first) < 0.002,
+                 timeout=60, interval=0.3, message="the second view to show the same scene as the first")
 
 
 def test_save_html_of_a_widget_viewer_draws_the_scene_in_a_browser(tmp_path):
