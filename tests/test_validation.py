@@ -47,7 +47,10 @@ from rcm_edu import (
 )
 from rcm_edu.app import centre_pixel, css_to_pixel
 from rcm_edu.errors import ClosedError, InputError, InputTypeError, SimClosedError, UnreachableError
-from rcm_edu.teleop import attach, camera_velocity, damping
+from rcm_edu.frustum import pinhole_from_projection, projection_matrix, view_matrix
+from rcm_edu.jog import JogStepper, camera_velocity, damping
+from rcm_edu.scene import cast_rays
+from rcm_edu.teleop import attach
 
 P = RCMParams()
 HOME = list(P.home)
@@ -169,10 +172,6 @@ CASES = [
     ("PinholeCamera.from_fov(fov)", "fov_deg", BAD_POSITIVE + [180.0],
      lambda w, x: PinholeCamera.from_fov(320, 240, x)),
     ("PinholeCamera.from_spec(spec)", "spec", BAD_OBJECT + [CAM], lambda w, x: PinholeCamera.from_spec(x)),
-    ("PinholeCamera.from_projection_matrix(projection)", "projection", ["x", None, [1j] * 16, [NAN] * 16, [0.0] * 9],
-     lambda w, x: PinholeCamera.from_projection_matrix(x, 640, 480)),
-    ("PinholeCamera.from_projection_matrix(width)", "width", BAD_SIZE,
-     lambda w, x: PinholeCamera.from_projection_matrix(CAM.projection_matrix(), x, 480)),
     ("PinholeCamera.pixel_to_image(u)", "u", ["x", None, True, [1j], [NAN], [1.0, 2.0, 3.0]],
      lambda w, x: CAM.pixel_to_image(x, [1.0, 2.0])),
     ("PinholeCamera.pixel_to_camera(depth)", "depth", ["x", None, 1j, NAN, 0.0, -0.1, [0.1, 0.2, 0.3]],
@@ -333,6 +332,55 @@ CASES = [
     ("Viewer.cell(height)", "height", BAD_INT + [0], lambda w, x: w["viewer"].cell(height=x)),
     ("Viewer.cell(static)", "static", [1, "yes"], lambda w, x: w["viewer"].cell(static=x)),
     ("Viewer.save_html(path)", "path", [None, 1, True], lambda w, x: w["viewer"].save_html(x)),
+    # --- control: gains for a move, the Controller protocol and its commands
+    ("gains_for_move(trajectory)", "trajectory", BAD_OBJECT + [None],
+     lambda w, x: control.gains_for_move(x, w["sim"].model)),
+    ("gains_for_move(model)", "model", BAD_OBJECT + [None],
+     lambda w, x: control.gains_for_move(control.quintic(HOME, HOME, 0.1), x)),
+    ("gains_for_move(spec)", "spec", BAD_OBJECT + [None],
+     lambda w, x: control.gains_for_move(control.quintic(HOME, HOME, 0.1), w["sim"].model, x)),
+    ("gains_for_move(samples)", "samples", BAD_INT + [1, 10**6],
+     lambda w, x: control.gains_for_move(control.quintic(HOME, HOME, 0.1), w["sim"].model, samples=x)),
+    ("check_controller(controller)", "controller", BAD_OBJECT + [None, control.PDGravity],
+     lambda w, x: control.check_controller(x)),
+    ("JointEfforts(tau)", "tau", BAD_VECTOR, lambda w, x: control.JointEfforts(x)),
+    ("PositionTarget(q)", "q", BAD_VECTOR, lambda w, x: control.PositionTarget(x, HOME, 0.1, 1.0)),
+    ("PositionTarget(qd)", "qd", BAD_VECTOR, lambda w, x: control.PositionTarget(HOME, x, 0.1, 1.0)),
+    ("PositionTarget(position_gain)", "position_gain", BAD_REAL + [-1.0],
+     lambda w, x: control.PositionTarget(HOME, HOME, x, 1.0)),
+    ("PositionTarget(velocity_gain)", "velocity_gain", BAD_REAL + [-1.0],
+     lambda w, x: control.PositionTarget(HOME, HOME, 0.1, x)),
+    # --- the frustum glue (rcm_edu.frustum, was PinholeCamera's) and the exact scene caster (rcm_edu.scene)
+    ("pinhole_from_projection(projection)", "projection", ["x", None, [1j] * 16, [NAN] * 16, [0.0] * 9],
+     lambda w, x: pinhole_from_projection(x, 640, 480)),
+    ("pinhole_from_projection(width)", "width", BAD_SIZE,
+     lambda w, x: pinhole_from_projection(projection_matrix(CAM), x, 480)),
+    ("projection_matrix(camera)", "camera", BAD_OBJECT + [None, SMALL], lambda w, x: projection_matrix(x)),
+    ("view_matrix(T_world_cam)", "T_world_cam", BAD_POSE + [np.stack([np.eye(4)] * 2)], lambda w, x: view_matrix(x)),
+    ("cast_rays(scene)", "scene", BAD_OBJECT + [None], lambda w, x: cast_rays(x, [0.0, 0.0, 0.3], [0.0, 0.0, -1.0])),
+    ("cast_rays(origins)", "origins", BAD_VECTOR, lambda w, x: cast_rays(w["sim"].scene, x, [0.0, 0.0, -1.0])),
+    ("cast_rays(directions)", "directions", BAD_VECTOR + [[0.0, 0.0, 0.0], [[0.0, 0.0, 1.0]] * 3],
+     lambda w, x: cast_rays(w["sim"].scene, [[0.0, 0.0, 0.3]] * 2, x)),
+    # --- Teleop's seams and rcm_edu.jog (issue 15): the stepper is the world's teleop's
+    ("Teleop.follow(getter)", "getter", ["x", 1, None, lambda: "x"], lambda w, x: w["teleop"].follow(x)),
+    ("Teleop.mode", "mode", ["x", "Tip", 1, None, True], lambda w, x: setattr(w["teleop"], "mode", x)),
+    ("Teleop.press(key)", "key", [1, None, True, b"w", ["w"]], lambda w, x: w["teleop"].press(x)),
+    ("Teleop.press(repeat)", "repeat", [1, "yes", None], lambda w, x: w["teleop"].press("x", x)),
+    ("Teleop.release(key)", "key", [1, True, b"w", ["w"]], lambda w, x: w["teleop"].release(x)),
+    ("JogStepper(sim)", "sim", BAD_OBJECT + [None], lambda w, x: rcm_edu.jog.JogStepper(x)),
+    ("JogStepper(servo)", "servo", ["x", 1, True, control.PDGravity],
+     lambda w, x: rcm_edu.jog.JogStepper(w["sim"], servo=x)),
+    ("JogStepper(blocked)", "blocked", ["x", 1, True], lambda w, x: rcm_edu.jog.JogStepper(w["sim"], blocked=x)),
+    ("JogStepper.step(v_tip)", "v_tip", BAD_VECTOR, lambda w, x: w["teleop"].stepper.step(x, 0.05)),
+    ("JogStepper.step(dt)", "dt", BAD_POSITIVE + [2.0, 1e-4], lambda w, x: w["teleop"].stepper.step([0.0] * 3, x)),
+    ("JogStepper.step_joints(qd)", "qd", BAD_VECTOR, lambda w, x: w["teleop"].stepper.step_joints(x, 0.05)),
+    ("JogStepper.step_joints(dt)", "dt", BAD_POSITIVE + [2.0],
+     lambda w, x: w["teleop"].stepper.step_joints([0.0] * 3, x)),
+    ("JogStepper.play_home(dt)", "dt", BAD_POSITIVE + [2.0], lambda w, x: w["teleop"].stepper.play_home(x)),
+    ("JogStepper.home(dt)", "dt", BAD_POSITIVE + [2.0], lambda w, x: w["teleop"].stepper.home(x)),
+    ("JogStepper.follow(getter)", "getter", ["x", 1, None, lambda: "x"], lambda w, x: w["teleop"].stepper.follow(x)),
+    ("JogStepper.sim", "sim", BAD_OBJECT + [None], lambda w, x: setattr(w["teleop"].stepper, "sim", x)),
+    ("check_dt(dt)", "dt", BAD_POSITIVE + [2.0, 1e-4], lambda w, x: rcm_edu.jog.check_dt(x, "check_dt")),
     # --- Viewer's transport (issue 14)
     ("Viewer(transport)", "transport", [None, 1, True, "zmq", "", "Widget"], lambda w, x: Viewer(transport=x)),
 ]
@@ -341,7 +389,8 @@ CASES = [
 NO_ARGUMENT = {
     # click's (u, v) are refused as results: see below
     "ClickApp": {"click", "home", "refresh", "close", "busy", "look_from_home", "home_view"},
-    "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving"},
+    "Teleop": {"home", "plan_home", "input", "stop", "wake", "close", "moving", "params", "running", "start_home"},
+    "JogStepper": {"reference", "pause_reason", "plan_home", "homing", "cancel_home", "params"},
     "RCMSim": {"tip_position", "camera_pose", "default_controller", "close", "closed", "q", "qd", "payload",
                "model", "client"},
     "RobotModel": {"close", "closed", "client"},
@@ -413,7 +462,7 @@ def test_the_table_covers_every_public_name():
             assert issubclass(obj, ValueError), name  # the error classes: caught by one except ValueError
             continue
         assert name in labels, f"rcm_edu.{name} has no row in the table"
-    for cls in (ClickApp, Teleop, RCMSim, RobotModel, Viewer, Frame, PinholeCamera):
+    for cls in (ClickApp, Teleop, JogStepper, RCMSim, RobotModel, Viewer, Frame, PinholeCamera):
         public = {n for n, _ in inspect.getmembers(cls) if not n.startswith("_")}
         fields = set(getattr(cls, "__dataclass_fields__", {}))
         missing = {n for n in public - fields if f"{cls.__name__}.{n}" not in methods} - NO_ARGUMENT[cls.__name__]
@@ -536,7 +585,7 @@ def test_a_float_is_not_an_image_size():
 def test_objects_of_the_wrong_type_are_named(world):
     with pytest.raises(InputTypeError, match=r"ik: params must be a RCMParams, got str 'x'"):
         ik(TARGET, params="x")
-    with pytest.raises(InputTypeError, match=r"pixel_to_world: camera must be a PinholeCamera, got NoneType None"):
+    with pytest.raises(InputTypeError, match=r"pixel_to_world: camera must be a Camera, got NoneType None"):
         pixel_to_world(1, 2, 0.3, None, T_HOME)
     with pytest.raises(InputTypeError, match=r"Viewer: params must be a RCMParams, got str 'x'"):
         Viewer(params="x")
