@@ -161,6 +161,13 @@ class ViewerWidget(anywidget.AnyWidget):
     """meshcat's browser viewer as a widget, fed by :meth:`send_commands`; keeps the scene in a :class:`SceneTree`.
 
     ``height`` is the view's height in CSS pixels (its width follows the output area).
+
+    Notes
+    -----
+    A page asks the kernel for the bundle and the scene with widget messages, which the kernel reads between
+    cells: a view first rendered while a cell runs (a widget made and shown in a cell that then loops over
+    ``show``) fills in when that cell ends, with the scene as it is then. A view rendered when the page already
+    has the scene (a second view, the same output shown again) starts at once, from the page's copy.
     """
 
     _esm = Path(__file__).with_name("viewer_widget.js")
