@@ -181,12 +181,19 @@ class ViewerWidget(anywidget.AnyWidget):
         self.on_msg(self._on_page_message)
 
     def send_commands(self, commands: list[tuple[str, str, bytes]]) -> None:
-        """Record ``(kind, path, msgpack bytes)`` commands in the tree and send them to every page, one message."""
-        if not commands:
-            return
-        for kind, path, command in commands:
-            self.tree.apply(kind, path, command)
-        self.send({"kind": "commands", "seq": next(self._seq)}, buffers=[c for _, _, c in commands])
+        """Record ``(kind, path, msgpack bytes)`` commands in the tree and send them to every page, one message.
+
+        A command the tree refuses (:meth:`SceneTree.apply`) raises after those before it are recorded and sent:
+        the pages and the tree stay the same.
+        """
+        applied = []
+        try:
+            for kind, path, command in commands:
+                self.tree.apply(kind, path, command)
+                applied.append(command)
+        finally:
+            if applied:
+                self.send({"kind": "commands", "seq": next(self._seq)}, buffers=applied)
 
     def __repr__(self) -> str:
         return PLAIN_TEXT

@@ -188,6 +188,15 @@ def test_show_is_one_message_with_every_moving_part(viewer, monkeypatch):
     np.testing.assert_allclose(tip, rcm_edu.tip_position(Q1), atol=1e-6)
 
 
+def test_a_refused_command_leaves_the_pages_and_the_tree_alike(viewer, monkeypatch):
+    page = Page(viewer.widget, monkeypatch)
+    with pytest.raises(InputError, match="whole scene"):
+        viewer.widget.send_commands([("set_transform", "/x", command("set_transform", "/x", 1)),
+                                     ("delete", "/", command("delete", "/"))])
+    assert [umsgpack.unpackb(bytes(b))["path"] for b in page.messages[-1][1]] == ["/x"]
+    assert command("set_transform", "/x", 1) in viewer.widget.tree.replay()
+
+
 def test_a_page_that_loads_late_gets_every_command_sent_before(viewer, monkeypatch):
     """The page's answer to "ready" rebuilds in a fresh browser what construction and later calls built."""
     page = Page(viewer.widget, monkeypatch)
