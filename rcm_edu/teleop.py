@@ -514,7 +514,7 @@ class Teleop:
 class _Controls:
     """The widgets of a :class:`Teleop`'s panel, wired to its public methods: the gamepad (``ipywidgets.Controller``,
     A = home, Y = mode), the mode switch, the speed slider, the key pad (ipyevents), the jog and home buttons, the
-    status line, and the views (the preview image, the meshcat iframe) above them."""
+    status line, and the views (the preview image, the 3-D view) above them."""
 
     def __init__(self, teleop: Teleop, preview: CameraSpec | None):
         import ipyevents
@@ -553,11 +553,16 @@ class _Controls:
         if preview is not None:
             self.image = widgets.Image(format="jpeg", layout=widgets.Layout(width=f"{2 * preview.width}px"))
             views.append(self.image)
+        shared = []  # the viewer's own widget: closed with the viewer, not with the panel
         if teleop.viewer is not None:
             size = preview or PREVIEW  # the 3-D view as large as the image beside it
-            views.append(widgets.HTML(f'<iframe src="{teleop.viewer.url}" width="{2 * size.width}" '
-                                      f'height="{2 * size.height}" style="border:0"></iframe>'))
-        self.widget = widgets.VBox([widgets.HBox(views), self.panel]) if views else self.panel
+            if teleop.viewer.widget is not None:
+                shared.append(teleop.viewer.cell(height=2 * size.height))
+            else:
+                views.append(widgets.HTML(f'<iframe src="{teleop.viewer.url}" width="{2 * size.width}" '
+                                          f'height="{2 * size.height}" style="border:0"></iframe>'))
+        shown = views + shared
+        self.widget = widgets.VBox([widgets.HBox(shown), self.panel]) if shown else self.panel
         boxes = [self.widget, self.panel, self.buttons, *self.buttons.children, *views]
         self._owned = [self._key_events, self.controller, self.mode_switch, self.speed_slider, self.keypad,
                        self.status, *boxes]

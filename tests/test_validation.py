@@ -406,6 +406,8 @@ CASES = [
      lambda w, x: rcm_edu.pipeline.plan_click(w["frame"], 80, 45, HOME, P, w["sim"], ik=x)),
     ("event_pixel(event)", "event", [{}, {**GOOD_EVENT, "clientX": "a"}, {**GOOD_EVENT, "clientY": None}],
      lambda w, x: rcm_edu.pipeline.event_pixel(x, 160, 90)),
+    # --- Viewer's transport (issue 14)
+    ("Viewer(transport)", "transport", [None, 1, True, "zmq", "", "Widget"], lambda w, x: Viewer(transport=x)),
 ]
 
 #: The methods that take no argument (or only valid ones): covered by the closed-object tests below.
@@ -419,7 +421,7 @@ NO_ARGUMENT = {
                "model", "client"},
     "RobotModel": {"close", "closed", "client"},
     "Viewer": {"clear_mark", "clear_trail", "static_html", "close", "port_note", "url", "server_pid", "q", "trail",
-               "offline"},
+               "offline", "port", "widget"},
     "Frame": {"surface", "pixel_to_world"},
     "PinholeCamera": {"K", "fov_x_deg", "fov_y_deg", "projection_matrix", "pixel_grid", "pixel_to_camera"},
 }

@@ -374,7 +374,7 @@ def test_play_sends_a_clip_that_follows_the_trajectory(viewer):
     np.testing.assert_array_equal(viewer.q, Q1)
     bad = trajectory.copy()
     bad[5, 2] = 0.9
-    with pytest.raises(JointLimitError, match=r"at index \(5,\)"):
+    with pytest.raises(JointLimitError, match=r"at index 5 "):
         viewer.play(bad)
     assert len(scene_state(viewer)["animations"]) == 1
 
