@@ -1,0 +1,674 @@
+"""Calibrate the eye-in-hand camera and the remote centre as on a real robot (``notebooks/07_calibration.ipynb``).
+
+The simulator knows the truth; a real robot does not. :func:`estimate_camera` puts a checkerboard on
+the table, looks at it from many joint poses through an *imperfect* camera (:class:`CameraTruth`:
+lens distortion, intrinsics off the nominal ones, a mounting turned by 1 degree, blur and pixel
+noise), finds the corners with OpenCV (``findChessboardCorners``, ``cornerSubPix``), estimates the
+intrinsics (``calibrateCamera``) and the mounting ``C_cam T`` (``calibrateHandEye``, ``AX = XB``),
+and compares both with the truth. :func:`pivot_calibration` finds the remote centre from noisy tip
+measurements; :func:`click_covariance` propagates the errors of a click to the tip to first order.
+
+Needs OpenCV (``pip install rcm_edu[calibration]``) and PyBullet. World frame {W}, frame C the needle
+frame (``fk(q)``), the optical frame "cam" (x right, y down, z forward); SI units, pixels as OpenCV.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from ._pybullet import pybullet
+from .camera import PinholeCamera
+from .errors import InputError
+from .frame import Frame
+from .frustum import projection_matrix, view_matrix
+from .imperfect import DepthModel, DistortedCamera, mounting, rotation_about
+from .kinematics import fk, ik
+from .params import RCMParams
+from .validation import instance, integer, real
+
+#: Fewest views that must see the whole board for :func:`estimate_camera` (OpenCV needs 3; hand-eye
+#: calibration with 6 or more views is far better conditioned).
+MIN_VIEWS = 6
+#: Smallest spread (degrees) of the rotation axes between views below which hand-eye is degenerate.
+MIN_AXIS_SPREAD_DEG = 5.0
+#: Samples per pixel along each axis when rendering the true camera (averaged: the optics' anti-aliasing).
+SUPERSAMPLE = 2
+#: Rows of the image the needle can cover (from ``v = cy + fy b / a`` down): views keep the board above them.
+BOARD_ROWS_MARGIN_PX = 30
+
+
+class CalibrationError(ValueError):
+    """Calibration cannot run on this input (too few views saw the board, ...); says how many and why."""
+
+
+@dataclass(frozen=True)
+class Checkerboard:
+    """A flat checkerboard lying on the table, as black squares on a white plate.
+
+    Attributes
+    ----------
+    columns, rows : int
+        Inner corners along world x and y (OpenCV's ``patternSize``); the board has one more square each way.
+    square : float
+        Side of a square, m.
+    center : (float, float)
+        The board's centre on the table top (world x, y), m. Clear of the default targets.
+    height : float
+        The height of the black squares' top faces above the table (z = 0), m.
+    """
+
+    columns: int = 9
+    rows: int = 6
+    square: float = 0.012
+    center: tuple[float, float] = (0.0, 0.12)
+    height: float = 0.0021
+
+    def object_points(self) -> np.ndarray:
+        """The inner corners in the world (N, 3), m, in OpenCV's order (x fastest)."""
+        i, j = np.meshgrid(np.arange(self.columns), np.arange(self.rows))
+        x = self.center[0] + (i.ravel() - (self.columns - 1) / 2) * self.square
+        y = self.center[1] + (j.ravel() - (self.rows - 1) / 2) * self.square
+        return np.stack([x, y, np.full(x.shape, self.height)], axis=-1)
+
+    def outline(self) -> np.ndarray:
+        """The four outer corners of the squares (4, 3), world, m."""
+        hx, hy = (self.columns + 1) * self.square / 2, (self.rows + 1) * self.square / 2
+        cx, cy = self.center
+        return np.array([[cx - hx, cy - hy, self.height], [cx + hx, cy - hy, self.height],
+                         [cx + hx, cy + hy, self.height], [cx - hx, cy + hy, self.height]])
+
+
+@dataclass(frozen=True)
+class CameraTruth:
+    """What the simulated camera really is, unknown to the calibration: the imperfections switched on.
+
+    Attributes
+    ----------
+    camera : DistortedCamera
+        The true intrinsics and lens distortion.
+    T_c_cam : ndarray (4, 4)
+        The true mounting ``C_cam T`` (m).
+    blur_px : float
+        Standard deviation of the Gaussian blur of the optics, pixels (0: none).
+    noise_grey : float
+        Standard deviation of the pixel noise, grey levels of 255.
+    depth : DepthModel or None
+        The depth sensor's errors (None: exact metric depth).
+    """
+
+    camera: DistortedCamera
+    T_c_cam: np.ndarray = field(repr=False)
+    blur_px: float = 0.8
+    noise_grey: float = 2.0
+    depth: DepthModel | None = None
+
+    @classmethod
+    def ideal(cls, sim) -> CameraTruth:
+        """The simulator as it is: the sim's pinhole, the seed's ``C_cam T``, no blur, noise or depth errors."""
+        return cls(DistortedCamera.from_pinhole(sim.camera), mounting(sim.params), 0.0, 0.0, None)
+
+    @classmethod
+    def realistic(cls, sim, seed: int = 0, rotation_deg: float = 1.0) -> CameraTruth:
+        """A plausible real camera near the sim's nominal one, drawn by ``seed``.
+
+        Focal lengths 1 % off, principal point a few pixels off, barrel distortion ``k1 = -0.12``,
+        a mounting turned by ``rotation_deg`` about a random axis and shifted by up to 1 mm,
+        blur 0.8 px, pixel noise 2 grey levels, and the default :class:`~rcm_edu.imperfect.DepthModel`.
+        """
+        rng = np.random.default_rng(integer(seed, "seed", "CameraTruth.realistic"))
+        nominal = sim.camera
+        scale = 1 + rng.uniform(-0.01, 0.01, 2)
+        shift = rng.uniform(-5.0, 5.0, 2)
+        camera = DistortedCamera(nominal.width, nominal.height, nominal.fx * scale[0], nominal.fy * scale[1],
+                                 nominal.cx + shift[0], nominal.cy + shift[1], k1=-0.12, k2=0.04,
+                                 p1=float(rng.uniform(-5e-4, 5e-4)), p2=float(rng.uniform(-5e-4, 5e-4)),
+                                 near=nominal.near, far=nominal.far)
+        T = mounting(sim.params, rotation_deg, rng.normal(size=3), rng.uniform(-0.001, 0.001, 3))
+        return cls(camera, T, 0.8, 2.0, DepthModel())
+
+
+# --- rendering through the imperfect camera ---------------------------------------------------
+
+
+@lru_cache(maxsize=4)
+def _distortion_map(camera: DistortedCamera) -> tuple[PinholeCamera, np.ndarray, np.ndarray]:
+    """The pinhole canvas to render and, for each pixel of ``camera``'s image, where to sample it on the canvas."""
+    u, v = camera.pinhole.pixel_grid()
+    ideal = camera.undistort(np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy], axis=-1))
+    cu, cv_ = camera.fx * ideal[..., 0], camera.fy * ideal[..., 1]  # relative to the canvas's principal point
+    left, top = math.ceil(-cu.min()) + 2, math.ceil(-cv_.min()) + 2
+    width, height = left + math.ceil(cu.max()) + 3, top + math.ceil(cv_.max()) + 3
+    canvas = PinholeCamera(width, height, camera.fx, camera.fy, float(left), float(top), camera.near, camera.far)
+    return canvas, (cu + left).astype(np.float32), (cv_ + top).astype(np.float32)
+
+
+def render_truth(sim, truth: CameraTruth, rng: np.random.Generator | None = None) -> Frame:
+    """The frame the true camera takes at the robot's pose now: distorted, blurred, noisy as ``truth`` says.
+
+    Rendered from the true pose ``W_C T . C_cam T_true`` (frame C read from PyBullet's tip link) on a
+    pinhole canvas wide enough for the lens, then resampled through the distortion (``cv2.remap``).
+    The frame's ``camera`` and ``T_world_cam`` are the truth; its depth is exact metric z (apply
+    ``truth.depth`` with :func:`measured_frame`).
+    """
+    rng = np.random.default_rng(0) if rng is None else rng
+    canvas, map_u, map_v = _distortion_map(truth.camera)
+    T = sim.link_pose(sim.tip_link) @ truth.T_c_cam
+    s = SUPERSAMPLE
+    fine = PinholeCamera(s * canvas.width, s * canvas.height, s * canvas.fx, s * canvas.fy, s * canvas.cx + (s - 1) / 2,
+                         s * canvas.cy + (s - 1) / 2, canvas.near, canvas.far)  # s x s samples per canvas pixel
+    _, _, rgba, buffer, seg = pybullet.getCameraImage(
+        fine.width, fine.height, view_matrix(T), projection_matrix(fine),
+        renderer=pybullet.ER_TINY_RENDERER, physicsClientId=sim.client,
+    )
+    shape = (fine.height, fine.width)
+    rgb = cv2.resize(np.reshape(rgba, (*shape, 4))[..., :3].astype(np.uint8), (canvas.width, canvas.height),
+                     interpolation=cv2.INTER_AREA)
+    buffer = np.reshape(buffer, shape)[(s - 1) // 2::s, (s - 1) // 2::s].astype(np.float32)
+    seg = np.reshape(seg, shape)[(s - 1) // 2::s, (s - 1) // 2::s].astype(np.float32)
+    rgb = cv2.remap(rgb, map_u, map_v, cv2.INTER_LINEAR)
+    buffer = np.clip(cv2.remap(buffer, map_u, map_v, cv2.INTER_NEAREST).astype(float), 0.0, 1.0)
+    seg = cv2.remap(seg, map_u, map_v, cv2.INTER_NEAREST).astype(np.int32)
+    if truth.blur_px > 0:
+        rgb = cv2.GaussianBlur(rgb, (0, 0), truth.blur_px)
+    if truth.noise_grey > 0:
+        rgb = np.clip(rgb + rng.normal(0.0, truth.noise_grey, rgb.shape), 0, 255).astype(np.uint8)
+    far, near = truth.camera.far, truth.camera.near
+    depth = far * near / (far - (far - near) * buffer)
+    return Frame(rgb, depth, seg, truth.camera, T, sim.q)
+
+
+def measured_frame(frame: Frame, model: DepthModel, rng: np.random.Generator) -> tuple[Frame, np.ndarray]:
+    """``frame`` with the depth a sensor following ``model`` reports, and its ``valid`` mask (H, W).
+
+    Missing pixels are put at the camera's far plane, so ``Frame.pixel_to_world`` raises
+    :class:`~rcm_edu.errors.NoSurfaceError` on them (a :class:`Frame` holds finite depth only).
+    """
+    measured, valid = model.measure(frame.depth, rng)
+    depth = np.where(valid, np.clip(measured, frame.camera.near, frame.camera.far), frame.camera.far)
+    return Frame(frame.rgb, depth, frame.seg, frame.camera, frame.T_world_cam, frame.q), valid
+
+
+# --- the board in the world and the views of it -----------------------------------------------
+
+
+def add_board(sim, board: Checkerboard) -> list[int]:
+    """Put ``board`` on the sim's table (static, visual only); returns the body ids (remove them after)."""
+    cid = sim.client
+    hx, hy = (board.columns + 3) * board.square / 2, (board.rows + 3) * board.square / 2
+    plate = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=[hx, hy, board.height / 2 - 5e-5],
+                                       rgbaColor=[0.95, 0.95, 0.95, 1], physicsClientId=cid)
+    ids = [pybullet.createMultiBody(0.0, -1, plate, basePosition=[*board.center, board.height / 2 - 5e-5],
+                                    physicsClientId=cid)]
+    square = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=[board.square / 2, board.square / 2, 5e-5],
+                                        rgbaColor=[0.05, 0.05, 0.05, 1], physicsClientId=cid)
+    for i in range(board.columns + 1):
+        for j in range(board.rows + 1):
+            if (i + j) % 2 == 0:
+                x = board.center[0] + (i - board.columns / 2) * board.square
+                y = board.center[1] + (j - board.rows / 2) * board.square
+                ids.append(pybullet.createMultiBody(0.0, -1, square, basePosition=[x, y, board.height - 5e-5],
+                                                    physicsClientId=cid))
+    return ids
+
+
+def board_views(params: RCMParams, camera: PinholeCamera, board: Checkerboard, n_views: int,
+                rng: np.random.Generator) -> list[np.ndarray]:
+    """``n_views`` joint poses from which the nominal camera sees the whole board clear of the needle.
+
+    Planned with the nominal model (``fk``, ``C_cam T`` from ``a`` and ``b``, the sim's pinhole), as on
+    a real robot: aim the needle near the board, from heights and angles drawn by ``rng``.
+    """
+    T_c_cam = mounting(params)
+    needle_row = camera.cy + camera.fy * params.b / params.a - BOARD_ROWS_MARGIN_PX
+    corners = board.outline()
+    centre = np.array([*board.center, 0.0])
+    remote_centre = np.array([0.0, 0.0, params.l1])
+    views: list[np.ndarray] = []
+    for _ in range(200 * n_views):
+        if len(views) == n_views:
+            break
+        aim = centre + np.array([*rng.uniform(-0.06, 0.06, 2), 0.0])
+        direction = (aim - remote_centre) / np.linalg.norm(aim - remote_centre)
+        d = rng.uniform(0.15, 0.24)
+        try:
+            q = ik(remote_centre + d * direction, params)
+        except ValueError:
+            continue
+        T = fk(q, params) @ T_c_cam
+        p_cam = (corners - T[:3, 3]) @ T[:3, :3]
+        if (p_cam[:, 2] <= 0.05).any():
+            continue
+        uv = camera.camera_to_pixel(p_cam)
+        if uv[:, 0].min() > 40 and uv[:, 0].max() < camera.width - 40 and uv[:, 1].min() > 40 \
+                and uv[:, 1].max() < needle_row:
+            views.append(q)
+    return views
+
+
+def find_corners(rgb: np.ndarray, board: Checkerboard, expected_uv: np.ndarray) -> np.ndarray | None:
+    """The board's inner corners (N, 2), pixels, in :meth:`Checkerboard.object_points`' order, or None.
+
+    ``cv2.findChessboardCorners`` then ``cv2.cornerSubPix``; the order is made to match ``expected_uv``
+    (where the nominal model predicts them): OpenCV may start from any of the four outer corners.
+    """
+    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    found, corners = cv2.findChessboardCorners(grey, (board.columns, board.rows),
+                                               flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not found:
+        return None
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
+    corners = cv2.cornerSubPix(grey, corners, (7, 7), (-1, -1), criteria).reshape(-1, 2).astype(float)
+    grid = corners.reshape(board.rows, board.columns, 2)
+    orders = [grid, grid[::-1, ::-1], grid[::-1], grid[:, ::-1]]
+    return min((o.reshape(-1, 2) for o in orders), key=lambda c: float(np.linalg.norm(c - expected_uv, axis=1).mean()))
+
+
+# --- hand-eye ---------------------------------------------------------------------------------
+
+
+def _pose(R, t) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = np.ravel(t)
+    return T
+
+
+def rotation_angle_deg(R) -> float:
+    """The angle (degrees) of a rotation matrix ``R`` (3x3)."""
+    return math.degrees(math.acos(float(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+
+
+def motion_axis_spread_deg(T_world_C: list[np.ndarray]) -> float:
+    """How far apart (degrees) the rotation axes of the motions between poses are: 0 when all share one axis.
+
+    The largest angle between the axis of the motion from the first pose to the most-turned one and
+    the axis of any other motion (of more than 1 degree). Hand-eye calibration needs two distinct axes.
+    """
+    motions = [np.linalg.inv(T_world_C[0]) @ T for T in T_world_C[1:]]
+    axes = []
+    for A in motions:
+        rvec = cv2.Rodrigues(A[:3, :3])[0].ravel()
+        if np.linalg.norm(rvec) > math.radians(1.0):
+            axes.append(rvec / np.linalg.norm(rvec))
+    if len(axes) < 2:
+        return 0.0
+    first = axes[0]
+    return max(math.degrees(math.acos(min(1.0, abs(float(first @ k))))) for k in axes[1:])
+
+
+def hand_eye(T_world_C: list[np.ndarray], T_cam_board: list[np.ndarray]) -> np.ndarray:
+    """``C_cam T`` from the robot's poses ``W_C T`` and the board's poses in the camera ``cam_board T``: AX = XB.
+
+    ``cv2.calibrateHandEye`` (Park and Martin's method), frame C as OpenCV's gripper, the world as
+    its base, the board as its target. Poses are 4x4, m.
+    """
+    R_g, t_g = [T[:3, :3] for T in T_world_C], [T[:3, 3] for T in T_world_C]
+    R_t, t_t = [T[:3, :3] for T in T_cam_board], [T[:3, 3] for T in T_cam_board]
+    R, t = cv2.calibrateHandEye(R_g, t_g, R_t, t_t, method=cv2.CALIB_HAND_EYE_PARK)
+    return _pose(R, t)
+
+
+# --- the estimate ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CameraErrors:
+    """How far a calibration is from the truth the simulator knows.
+
+    Attributes
+    ----------
+    focal_pct : float
+        The larger of the relative errors of fx and fy, %.
+    principal_px : float
+        Distance between the estimated and true principal points, pixels.
+    translation_mm : float
+        Distance between the estimated and true camera origins in frame C, mm.
+    rotation_deg : float
+        Angle of the rotation between the estimated and true optical frames, degrees.
+    """
+
+    focal_pct: float
+    principal_px: float
+    translation_mm: float
+    rotation_deg: float
+
+
+def camera_errors(camera, T_c_cam, truth: CameraTruth) -> CameraErrors:
+    """The :class:`CameraErrors` of an estimate (``camera`` with fx, fy, cx, cy; ``C_cam T``) against ``truth``."""
+    true = truth.camera
+    focal = 100 * max(abs(camera.fx / true.fx - 1), abs(camera.fy / true.fy - 1))
+    principal = math.hypot(camera.cx - true.cx, camera.cy - true.cy)
+    translation = 1000 * float(np.linalg.norm(T_c_cam[:3, 3] - truth.T_c_cam[:3, 3]))
+    rotation = rotation_angle_deg(truth.T_c_cam[:3, :3].T @ T_c_cam[:3, :3])
+    return CameraErrors(float(focal), float(principal), translation, rotation)
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """The outcome of :func:`estimate_camera`.
+
+    Attributes
+    ----------
+    ok : bool
+        Whether both the intrinsics and ``C_cam T`` were estimated.
+    message : str
+        What was done, or why ``C_cam T`` could not be estimated.
+    camera : DistortedCamera
+        The estimated camera (intrinsics and distortion), a :class:`~rcm_edu.camera.Camera`.
+    T_c_cam : ndarray (4, 4) or None
+        The estimated ``C_cam T`` (m); None when hand-eye calibration was refused.
+    reprojection_error : float
+        RMS distance between the detected corners and the estimate's projections, pixels.
+    error : CameraErrors or None
+        Against the truth (None when ``C_cam T`` was refused).
+    truth : CameraTruth
+        What the simulated camera really was.
+    q : ndarray (n, 3)
+        The joint poses of the views that saw the board.
+    corners : ndarray (n, N, 2)
+        The corners found in each of those views, pixels.
+    residuals : ndarray (n, N, 2)
+        Detected minus reprojected corners, pixels.
+    """
+
+    ok: bool
+    message: str
+    camera: DistortedCamera
+    T_c_cam: np.ndarray | None
+    reprojection_error: float
+    error: CameraErrors | None
+    truth: CameraTruth = field(repr=False)
+    q: np.ndarray = field(repr=False)
+    corners: np.ndarray = field(repr=False)
+    residuals: np.ndarray = field(repr=False)
+
+
+def estimate_camera(sim, n_views: int = 20, seed: int = 0, truth: CameraTruth | None = None,
+                    board: Checkerboard | None = None, poses=None) -> CalibrationResult:
+    """Calibrate the eye-in-hand camera of ``sim``: intrinsics, lens distortion and ``C_cam T``.
+
+    Puts ``board`` on the table, takes ``n_views`` views through the ``truth`` camera
+    (default :meth:`CameraTruth.realistic` drawn by ``seed``: the imperfections on) from joint poses
+    planned with the nominal model (or ``poses``, a sequence of ``q``), finds the corners, runs
+    ``cv2.calibrateCamera`` and ``cv2.calibrateHandEye``, then takes the board away and puts the
+    robot back. The views are drawn by ``seed`` too.
+
+    Raises :class:`CalibrationError` when fewer than :data:`MIN_VIEWS` views saw the whole board.
+    Returns ``ok=False`` (the intrinsics, no ``C_cam T``) when the motions between views turn about
+    one axis only, which leaves hand-eye calibration degenerate.
+    """
+    where = "estimate_camera"
+    n_views = integer(n_views, "n_views", where, low=1)
+    seed = integer(seed, "seed", where)
+    truth = CameraTruth.realistic(sim, seed) if truth is None else instance(truth, CameraTruth, "truth", where)
+    board = Checkerboard() if board is None else instance(board, Checkerboard, "board", where)
+    rng = np.random.default_rng(seed)
+    qs = board_views(sim.params, sim.camera, board, n_views, rng) if poses is None else \
+        [sim.params.check_q(q) for q in poses]
+    saved_q = sim.q
+    ids = add_board(sim, board)
+    found_q, found_corners = [], []
+    try:
+        for q in qs:
+            sim.reset(q)
+            frame = render_truth(sim, truth, rng)
+            T_nominal = fk(q, sim.params) @ mounting(sim.params)
+            expected = PinholeCamera.camera_to_pixel(sim.camera, (board.object_points() - T_nominal[:3, 3])
+                                                     @ T_nominal[:3, :3])
+            corners = find_corners(frame.rgb, board, expected)
+            if corners is not None:
+                found_q.append(np.asarray(q, float))
+                found_corners.append(corners)
+    finally:
+        for body in ids:
+            pybullet.removeBody(body, physicsClientId=sim.client)
+        sim.reset(saved_q)
+    if len(found_q) < MIN_VIEWS:
+        raise CalibrationError(
+            f"estimate_camera: only {len(found_q)} of {len(qs)} views saw the whole board "
+            f"({board.columns}x{board.rows} corners); at least {MIN_VIEWS} are needed: "
+            "ask for more views or move the board"
+        )
+    return _calibrate(sim, truth, board, np.array(found_q), np.array(found_corners))
+
+
+def _calibrate(sim, truth, board, q, corners) -> CalibrationResult:
+    """OpenCV's intrinsics and hand-eye calibration on the views that saw the board."""
+    world = board.object_points()
+    T_world_board = _pose(np.eye(3), [*board.center, board.height])
+    local = world - T_world_board[:3, 3]
+    nominal = sim.camera
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [local.astype(np.float32)] * len(q), [c.astype(np.float32) for c in corners], (nominal.width, nominal.height),
+        nominal.K.copy(), np.zeros(5), flags=cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_K3,
+        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-12),
+    )
+    camera = DistortedCamera(nominal.width, nominal.height, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
+                             float(K[1, 2]), *(float(c) for c in np.ravel(dist)[:5]), near=nominal.near,
+                             far=nominal.far)
+    residuals = np.array([c - cv2.projectPoints(local, r, t, K, dist)[0].reshape(-1, 2)
+                          for c, r, t in zip(corners, rvecs, tvecs, strict=True)])
+    T_world_C = [fk(qi, sim.params) for qi in q]
+    spread = motion_axis_spread_deg(T_world_C)
+    common = dict(camera=camera, reprojection_error=float(rms), truth=truth, q=q, corners=corners,
+                  residuals=residuals)
+    if spread < MIN_AXIS_SPREAD_DEG:
+        return CalibrationResult(
+            ok=False, T_c_cam=None, error=None, **common,
+            message=(f"intrinsics from {len(q)} views; C_cam T not estimated: the motions between views turn about "
+                     f"one axis (their axes are within {spread:.1f} deg of each other, {MIN_AXIS_SPREAD_DEG:g} deg "
+                     "needed); move both joints theta1 and theta2 between views"),
+        )
+    T_cam_board = [_pose(cv2.Rodrigues(r)[0], t) for r, t in zip(rvecs, tvecs, strict=True)]
+    T_c_cam = hand_eye(T_world_C, T_cam_board)
+    T_world_board = T_world_C[0] @ T_c_cam @ T_cam_board[0]
+    camera, T_c_cam, _, residuals = refine(camera, T_c_cam, T_world_board, T_world_C, local, corners)
+    rms = float(np.sqrt(np.mean(np.sum(residuals ** 2, axis=-1))))
+    common.update(camera=camera, reprojection_error=rms, residuals=residuals)
+    return CalibrationResult(
+        ok=True, T_c_cam=T_c_cam, error=camera_errors(camera, T_c_cam, truth), **common,
+        message=f"calibrated from {len(q)} views: reprojection error {rms:.2f} px RMS",
+    )
+
+
+def _unpack(x, like: DistortedCamera) -> tuple[DistortedCamera, np.ndarray, np.ndarray]:
+    camera = DistortedCamera(like.width, like.height, *(float(v) for v in x[:8]), 0.0, near=like.near, far=like.far)
+    return camera, _pose(cv2.Rodrigues(x[8:11])[0], x[11:14]), _pose(cv2.Rodrigues(x[14:17])[0], x[17:20])
+
+
+def _residuals(x, like, T_world_C, local, corners) -> np.ndarray:
+    camera, T_c_cam, T_world_board = _unpack(x, like)
+    out = []
+    for T, seen in zip(T_world_C, corners, strict=True):
+        T_cam_board = np.linalg.inv(T @ T_c_cam) @ T_world_board
+        rvec = cv2.Rodrigues(T_cam_board[:3, :3])[0]
+        out.append(seen - cv2.projectPoints(local, rvec, T_cam_board[:3, 3], camera.K, camera.distortion)[0][:, 0])
+    return np.array(out)
+
+
+def refine(camera: DistortedCamera, T_c_cam, T_world_board, T_world_C, local, corners, iterations: int = 20):
+    """Intrinsics, ``C_cam T`` and the board's pose ``W_board T`` refined together (Levenberg-Marquardt).
+
+    Every view sees the same board through the same mounting, so the unknowns are shared: 8 intrinsics
+    and distortion terms (``k3`` held at 0), ``C_cam T`` and ``W_board T``, against all corners at once,
+    the robot's poses ``W_C T`` (from the joint encoders) taken as exact. Returns the refined camera,
+    ``C_cam T``, ``W_board T`` and the residuals (n, N, 2), pixels.
+    """
+    x = np.concatenate([[camera.fx, camera.fy, camera.cx, camera.cy, camera.k1, camera.k2, camera.p1, camera.p2],
+                        cv2.Rodrigues(T_c_cam[:3, :3])[0].ravel(), T_c_cam[:3, 3],
+                        cv2.Rodrigues(T_world_board[:3, :3])[0].ravel(), T_world_board[:3, 3]])
+    step = np.array([1e-3] * 4 + [1e-6] * 4 + [1e-7] * 3 + [1e-7] * 3 + [1e-7] * 3 + [1e-7] * 3)
+    r = _residuals(x, camera, T_world_C, local, corners).ravel()
+    damping = 1e-3
+    for _ in range(iterations):
+        J = np.empty((r.size, x.size))
+        for k in range(x.size):
+            dx = np.zeros_like(x)
+            dx[k] = step[k]
+            J[:, k] = (_residuals(x + dx, camera, T_world_C, local, corners).ravel() - r) / step[k]
+        H, g = J.T @ J, J.T @ r
+        while True:
+            delta = -np.linalg.solve(H + damping * np.diag(np.diag(H)), g)
+            r_new = _residuals(x + delta, camera, T_world_C, local, corners).ravel()
+            if r_new @ r_new < r @ r or damping > 1e6:
+                break
+            damping *= 10
+        if r_new @ r_new >= r @ r:
+            break
+        x, r, damping = x + delta, r_new, max(damping / 10, 1e-9)
+    camera, T_c_cam, T_world_board = _unpack(x, camera)
+    return camera, T_c_cam, T_world_board, r.reshape(len(corners), -1, 2)
+
+
+# --- the remote centre ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PivotResult:
+    """The remote centre from needle-line measurements (:func:`pivot_calibration`).
+
+    Attributes
+    ----------
+    ok, message
+        As every ``*Result``; ``ok=False`` when the needle directions are (nearly) parallel.
+    centre : ndarray (3,) or None
+        The remote centre in the world, m.
+    insertion_offset : float
+        The zero offset of the insertion ``d`` (m): the tip is at ``centre + (d + offset) n``.
+    covariance : ndarray (4, 4) or None
+        First-order covariance of ``(centre, offset)`` for the stated measurement noise, m^2.
+    rms : float
+        RMS residual of the measurements, m.
+    """
+
+    ok: bool
+    message: str
+    centre: np.ndarray | None
+    insertion_offset: float
+    covariance: np.ndarray | None
+    rms: float
+
+
+def pivot_calibration(directions, insertions, tips, noise: float) -> PivotResult:
+    """The remote centre ``c`` and the insertion offset ``delta`` from measured tips: linear least squares.
+
+    Each measurement ``i`` is a tip position ``p_i`` (world, m, from a tracker or the camera, with
+    isotropic noise of standard deviation ``noise``, m) at insertion ``d_i`` (m) along the needle
+    direction ``n_i`` (unit, from the joint encoders): ``p_i = c + (d_i + delta) n_i``. Unknowns
+    ``(c, delta)``; ``covariance = noise^2 (A^T A)^-1``.
+    """
+    n = np.asarray(directions, float)
+    d = np.asarray(insertions, float)
+    p = np.asarray(tips, float)
+    noise = real(noise, "noise", "pivot_calibration", low=0.0, unit="m")
+    if n.ndim != 2 or n.shape[1] != 3 or p.shape != n.shape or d.shape != n.shape[:1]:
+        raise InputError(f"pivot_calibration: directions and tips must be (N, 3) and insertions (N,), got "
+                         f"{n.shape}, {p.shape}, {d.shape}")
+    if not (np.isfinite(n).all() and np.isfinite(d).all() and np.isfinite(p).all()):
+        raise InputError("pivot_calibration: the measurements must be finite")
+    A = np.zeros((3 * len(n), 4))
+    A[:, :3] = np.tile(np.eye(3), (len(n), 1))
+    A[:, 3] = n.ravel()
+    b = (p - d[:, None] * n).ravel()
+    singular = np.linalg.svd(A, compute_uv=False)
+    if singular[-1] < 1e-3 * singular[0]:
+        return PivotResult(False, "the needle directions are nearly parallel: the centre along them is undetermined; "
+                           "measure at several angles theta1, theta2", None, float("nan"), None, float("nan"))
+    x, *_ = np.linalg.lstsq(A, b, rcond=None)
+    rms = float(np.sqrt(np.mean((A @ x - b) ** 2)))
+    covariance = noise ** 2 * np.linalg.inv(A.T @ A)
+    return PivotResult(True, f"remote centre from {len(n)} tip measurements", x[:3], float(x[3]), covariance, rms)
+
+
+def measure_tips(sim, n_poses: int = 12, per_pose: int = 3, noise: float = 0.0002, seed: int = 0):
+    """Tip measurements for :func:`pivot_calibration`: directions, insertions and noisy tips (world, m).
+
+    The robot is put at ``n_poses`` random needle directions and ``per_pose`` insertions each; the tip is
+    read from PyBullet's tip link (the truth) plus isotropic Gaussian noise of ``noise`` m (a tracker's);
+    the direction and insertion come from the joint encoders through the nominal model ``fk``.
+    """
+    rng = np.random.default_rng(integer(seed, "seed", "measure_tips"))
+    lo1, hi1 = sim.params.theta1_limits
+    lo2, hi2 = sim.params.theta2_limits
+    lo3, hi3 = sim.params.d_limits
+    saved = sim.q
+    directions, insertions, tips = [], [], []
+    try:
+        for _ in range(n_poses):
+            t1, t2 = rng.uniform(max(lo1, -1.0), min(hi1, 1.0)), rng.uniform(max(lo2, -1.3), min(hi2, -0.3))
+            for d in rng.uniform(lo3, min(hi3, 0.25), per_pose):
+                q = np.array([t1, t2, d])
+                sim.reset(q)
+                directions.append(fk(q, sim.params)[:3, 2])
+                insertions.append(d)
+                tips.append(sim.tip_position() + rng.normal(0.0, noise, 3))
+    finally:
+        sim.reset(saved)
+    return np.array(directions), np.array(insertions), np.array(tips)
+
+
+# --- the error budget -------------------------------------------------------------------------
+
+#: The terms of :func:`click_jacobian`, in its column order.
+BUDGET_TERMS = ("click u", "click v", "depth", "fx", "fy", "cx", "cy", "C_cam t x", "C_cam t y", "C_cam t z",
+                "C_cam rot x", "C_cam rot y", "C_cam rot z")
+
+
+def click_point(u, v, z, intrinsics, T_world_C, T_c_cam, dt=(0.0, 0.0, 0.0), dr=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The world point (m) of a click at pixel ``(u, v)`` with depth ``z`` (m) through a pinhole model.
+
+    ``intrinsics = (fx, fy, cx, cy)``; the mounting is ``C_cam T`` shifted by ``dt`` (m) and turned by
+    ``dr`` (rad, rotation vector), both in the optical frame: the model the budget perturbs.
+    """
+    fx, fy, cx, cy = intrinsics
+    p_cam = np.array([z * (u - cx) / fx, z * (v - cy) / fy, z])
+    dr = np.asarray(dr, float)
+    R = T_c_cam[:3, :3] @ (rotation_about(dr, float(np.linalg.norm(dr))) if np.any(dr) else np.eye(3))
+    p_c = R @ p_cam + T_c_cam[:3, :3] @ np.asarray(dt) + T_c_cam[:3, 3]
+    return T_world_C[:3, :3] @ p_c + T_world_C[:3, 3]
+
+
+def click_jacobian(u, v, z, intrinsics, T_world_C, T_c_cam) -> np.ndarray:
+    """The 3x13 Jacobian of :func:`click_point` (m per unit of each :data:`BUDGET_TERMS` term), analytic.
+
+    ``p_W = R_WC (R_Ccam p_cam + t) + t_WC`` with ``p_cam = z ((u - cx)/fx, (v - cy)/fy, 1)``; a
+    rotation ``dr`` of the optical frame moves the point by ``-R_WC R_Ccam [p_cam]x dr``.
+    """
+    fx, fy, cx, cy = intrinsics
+    x, y = (u - cx) / fx, (v - cy) / fy
+    p_cam = np.array([z * x, z * y, z])
+    d_cam = np.zeros((3, 7))
+    d_cam[0, 0] = z / fx
+    d_cam[1, 1] = z / fy
+    d_cam[:, 2] = [x, y, 1.0]
+    d_cam[0, 3] = -z * x / fx
+    d_cam[1, 4] = -z * y / fy
+    d_cam[0, 5] = -z / fx
+    d_cam[1, 6] = -z / fy
+    R = T_world_C[:3, :3] @ T_c_cam[:3, :3]
+    skew = np.array([[0, -p_cam[2], p_cam[1]], [p_cam[2], 0, -p_cam[0]], [-p_cam[1], p_cam[0], 0]])
+    return np.hstack([R @ d_cam, R, -R @ skew])
+
+
+def css_pixel(displayed_width_css: float = 725.0, image_width: int = 1280) -> float:
+    """Image pixels per CSS pixel when an ``image_width``-pixel image is shown ``displayed_width_css`` wide.
+
+    >>> round(css_pixel(725.0, 1280), 3)
+    1.766
+    """
+    return image_width / real(displayed_width_css, "displayed_width_css", "css_pixel", low=1.0)
+
+
+def click_covariance(jacobian: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarray]:
+    """First-order covariance of the clicked point (3x3, m^2) and each term's share of its trace (13,), m^2.
+
+    ``sigmas`` are the standard deviations of the :data:`BUDGET_TERMS` (independent terms).
+    """
+    s = np.asarray(sigmas, float)
+    contributions = (jacobian ** 2).sum(axis=0) * s ** 2
+    return (jacobian * s ** 2) @ jacobian.T, contributions
