@@ -415,12 +415,12 @@ def estimate_camera(sim, n_views: int = 20, seed: int = 0, truth: CameraTruth | 
     found_q, found_corners = [], []
     try:
         for q in qs:
-            sim.reset(q)
-            frame = render_truth(sim, truth, rng)
             T_nominal = fk(q, sim.params) @ mounting(sim.params)
-            expected = PinholeCamera.camera_to_pixel(sim.camera, (board.object_points() - T_nominal[:3, 3])
-                                                     @ T_nominal[:3, :3])
-            corners = find_corners(frame.rgb, board, expected)
+            p_cam = (board.object_points() - T_nominal[:3, 3]) @ T_nominal[:3, :3]
+            if (p_cam[:, 2] <= 0).any():  # the board is behind the nominal camera: it cannot be seen whole
+                continue
+            sim.reset(q)
+            corners = find_corners(render_truth(sim, truth, rng).rgb, board, sim.camera.camera_to_pixel(p_cam))
             if corners is not None:
                 found_q.append(np.asarray(q, float))
                 found_corners.append(corners)
