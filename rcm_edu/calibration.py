@@ -29,6 +29,7 @@ from .frustum import projection_matrix, view_matrix
 from .imperfect import DepthModel, DistortedCamera, mounting, rotation_about
 from .kinematics import fk, ik
 from .params import RCMParams
+from .sim import RCMSim
 from .validation import instance, integer, real
 
 #: Fewest views that must see the whole board for :func:`estimate_camera` (OpenCV needs 3; hand-eye
@@ -403,6 +404,7 @@ def estimate_camera(sim, n_views: int = 20, seed: int = 0, truth: CameraTruth | 
     one axis only, which leaves hand-eye calibration degenerate.
     """
     where = "estimate_camera"
+    instance(sim, RCMSim, "sim", where)
     n_views = integer(n_views, "n_views", where, low=1)
     seed = integer(seed, "seed", where)
     truth = CameraTruth.realistic(sim, seed) if truth is None else instance(truth, CameraTruth, "truth", where)
@@ -592,7 +594,11 @@ def measure_tips(sim, n_poses: int = 12, per_pose: int = 3, noise: float = 0.000
     read from PyBullet's tip link (the truth) plus isotropic Gaussian noise of ``noise`` m (a tracker's);
     the direction and insertion come from the joint encoders through the nominal model ``fk``.
     """
-    rng = np.random.default_rng(integer(seed, "seed", "measure_tips"))
+    where = "measure_tips"
+    instance(sim, RCMSim, "sim", where)
+    n_poses, per_pose = integer(n_poses, "n_poses", where, low=1), integer(per_pose, "per_pose", where, low=1)
+    noise = real(noise, "noise", where, low=0.0, unit="m")
+    rng = np.random.default_rng(integer(seed, "seed", where))
     lo1, hi1 = sim.params.theta1_limits
     lo2, hi2 = sim.params.theta2_limits
     lo3, hi3 = sim.params.d_limits
@@ -672,3 +678,89 @@ def click_covariance(jacobian: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarr
     s = np.asarray(sigmas, float)
     contributions = (jacobian ** 2).sum(axis=0) * s ** 2
     return (jacobian * s ** 2) @ jacobian.T, contributions
+
+
+# --- the exercises of notebooks/07_calibration.ipynb ----------------------------------------------
+
+
+def _check(name: str, cases, tolerance: str):
+    """Run ``(label, case)`` pairs as :mod:`rcm_edu.exercises` does: a case returns None or how it fails."""
+    from .exercises import CheckResult
+
+    failures = []
+    for label, case in cases:
+        try:
+            problem = case()
+        except NotImplementedError:
+            problem = "not implemented yet (the function raises NotImplementedError)"
+        except Exception as exc:  # a student's bug is reported, not raised
+            problem = f"raised {type(exc).__name__}: {exc}"
+        if problem is not None:
+            failures.append(f"{label}: {problem}")
+    return CheckResult(name, len(cases), tuple(failures), tolerance)
+
+
+def check_pivot(student_pivot, n: int = 20):
+    """Exercise 1 of notebook 07: ``student_pivot(directions, insertions, tips)`` returns the remote centre (3,), m.
+
+    Cases: a remote centre and an insertion offset (up to 5 mm) drawn at random, 8 needle directions
+    with 3 insertions each, tips with 0.3 mm noise. An answer passes when it is within 4 standard
+    deviations of the truth (the first-order uncertainty of least squares on that data), so averaging the
+    tips, or leaving the insertion offset out, fails.
+
+    >>> check_pivot(lambda n, d, p: pivot_calibration(n, d, p, 3e-4).centre)
+    PASS check_pivot: all 20 cases within 4 sigma of the true centre
+    >>> check_pivot(lambda n, d, p: np.mean(p - d[:, None] * n, axis=0)).ok
+    False
+    """
+    rng = np.random.default_rng(71)
+    noise = 3e-4
+
+    def case(centre, offset, n_dir, d):
+        tips = centre + (d + offset)[:, None] * n_dir + rng.normal(0.0, noise, n_dir.shape)
+        got = np.asarray(student_pivot(n_dir, d, tips), float).reshape(-1)
+        sigma = np.sqrt(np.diag(pivot_calibration(n_dir, d, tips, noise).covariance))[:3]
+        if got.shape == (3,) and (np.abs(got - centre) < 4 * sigma).all():
+            return None
+        return (f"centre ({', '.join(f'{1000 * c:.2f}' for c in centre)}) mm, offset {1000 * offset:.1f} mm: answered "
+                f"({', '.join(f'{1000 * g:.2f}' for g in got)}) mm")
+
+    cases = []
+    for i in range(n):
+        centre = np.array([0.0, 0.0, 0.3]) + rng.uniform(-0.003, 0.003, 3)
+        offset = float(rng.uniform(0.002, 0.005) * rng.choice([-1, 1]))
+        t1, t2 = rng.uniform(-1.0, 1.0, 8), rng.uniform(-1.3, -0.3, 8)
+        directions = np.column_stack([-np.cos(t1) * np.cos(t2), -np.sin(t1) * np.cos(t2), np.sin(t2)])
+        n_dir = np.repeat(directions, 3, axis=0)
+        d = rng.uniform(0.05, 0.25, len(n_dir))
+        cases.append((f"case {i}", lambda c=centre, o=offset, nd=n_dir, dd=d: case(c, o, nd, dd)))
+    return _check("check_pivot", cases, "4 sigma of the true centre")
+
+
+def check_tip_spread(student_spread, n: int = 50):
+    """Exercise 2 of notebook 07: ``student_spread(J, sigmas)`` returns the first-order RMS tip error (m).
+
+    ``J`` is a 3 x k Jacobian (m per unit of each term), ``sigmas`` the k independent terms' standard
+    deviations; the answer is ``sqrt(trace(J diag(sigmas^2) J^T))``. Adding the terms' errors linearly, or
+    forgetting to square the sigmas, fails.
+
+    >>> check_tip_spread(lambda J, s: float(np.sqrt(np.trace(click_covariance(J, s)[0]))))
+    PASS check_tip_spread: all 50 cases within 1e-09 relative
+    >>> check_tip_spread(lambda J, s: float(np.sum(np.linalg.norm(J, axis=0) * s))).ok
+    False
+    """
+    rng = np.random.default_rng(72)
+
+    def case(J, s):
+        want = math.sqrt(float(np.trace(click_covariance(J, s)[0])))
+        got = float(student_spread(J, s))
+        if abs(got - want) <= 1e-9 * want:
+            return None
+        return f"{J.shape[1]} terms: answered {1000 * got:.4f} mm, should be {1000 * want:.4f} mm"
+
+    cases = []
+    for i in range(n):
+        k = int(rng.integers(2, 14))
+        J, s = rng.normal(0.0, 1e-3, (3, k)), rng.uniform(0.1, 2.0, k)
+        cases.append((f"case {i}", lambda J=J, s=s: case(J, s)))
+    return _check("check_tip_spread", cases, "1e-09 relative")

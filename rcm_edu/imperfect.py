@@ -20,7 +20,7 @@ import numpy as np
 from .camera import PinholeCamera, image_to_camera
 from .errors import InputError
 from .params import RCMParams
-from .validation import as_vectors, broadcast_shape, check_finite, real, real_array
+from .validation import as_vectors, broadcast_shape, check_finite, integer, real, real_array
 
 #: Fixed-point iterations of :meth:`DistortedCamera.undistort` (OpenCV's ``undistortPoints`` uses 5 by default;
 #: 30 bring the five-term model to float precision for the distortions this course uses, |k1| <= 0.3).
@@ -236,8 +236,10 @@ def robust_depth(depth, valid, u, v, window: int = 5) -> tuple[float, str]:
 
     depth = real_array(depth, "depth", "robust_depth")
     valid = np.asarray(valid, bool)
-    if window < 1 or window % 2 == 0:
-        raise InputError(f"robust_depth: window must be an odd number of pixels >= 1, got {window!r}")
+    window = integer(window, "window", "robust_depth", low=1)
+    if window % 2 == 0:
+        raise InputError(f"robust_depth: window must be an odd number of pixels, got {window}")
+    u, v = real(u, "u", "robust_depth", unit="px"), real(v, "v", "robust_depth", unit="px")
     broadcast_shape({"depth": depth.shape, "valid": valid.shape}, "robust_depth")
     iu, iv, h = int(round(float(u))), int(round(float(v))), window // 2
     rows = slice(max(iv - h, 0), iv + h + 1)

@@ -311,3 +311,25 @@ def test_first_order_budget_agrees_with_monte_carlo_within_20_percent():
         points.append(pixel_to_world(u + e[0], v + e[1], z + e[2], camera, T_world_C @ T_c_cam @ turn))
     spread = math.sqrt(np.trace(np.cov(np.array(points).T)))
     assert spread == pytest.approx(math.sqrt(np.trace(covariance)), rel=0.2)
+
+
+# --- bad input ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda sim: estimate_camera(None), "sim"),
+    (lambda sim: estimate_camera(sim, n_views=0), "n_views"),
+    (lambda sim: estimate_camera(sim, n_views="20"), "n_views"),
+    (lambda sim: estimate_camera(sim, poses=[[0.0, 0.0, 0.2]]), "theta2"),
+    (lambda sim: measure_tips(sim, noise=-1.0), "noise"),
+    (lambda sim: pivot_calibration(np.zeros((3, 3)), np.zeros(2), np.zeros((3, 3)), 1e-4), "insertions"),
+    (lambda sim: pivot_calibration(np.full((3, 3), np.nan), np.zeros(3), np.zeros((3, 3)), 1e-4), "finite"),
+    (lambda sim: robust_depth(np.zeros((5, 5)), np.ones((5, 5)), 2, 2, window=4), "odd"),
+    (lambda sim: robust_depth(np.zeros((5, 5)), np.ones((5, 5)), float("nan"), 2), "u"),
+    (lambda sim: DepthModel(noise_at_1m=-0.1), "noise_at_1m"),
+    (lambda sim: DistortedCamera(640, 480, 500.0, 500.0, 319.5, 239.5, k1=float("nan")), "k1"),
+    (lambda sim: DistortedCamera(640, 480, -5.0, 500.0, 319.5, 239.5), "fx"),
+])
+def test_bad_input_raises_a_value_error_naming_the_argument(sim, call, match):
+    with pytest.raises(ValueError, match=match):
+        call(sim)
