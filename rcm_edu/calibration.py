@@ -117,7 +117,7 @@ class CameraTruth:
     def realistic(cls, sim, seed: int = 0, rotation_deg: float = 1.0) -> CameraTruth:
         """A plausible real camera near the sim's nominal one, drawn by ``seed``.
 
-        Focal lengths 1 % off, principal point a few pixels off, barrel distortion ``k1 = -0.12``,
+        Focal lengths up to 1 % off, the principal point up to 5 px off, barrel distortion ``k1 = -0.12``,
         a mounting turned by ``rotation_deg`` about a random axis and shifted by up to 1 mm,
         blur 0.8 px, pixel noise 2 grey levels, and the default :class:`~rcm_edu.imperfect.DepthModel`.
         """
@@ -125,10 +125,10 @@ class CameraTruth:
         nominal = sim.camera
         scale = 1 + rng.uniform(-0.01, 0.01, 2)
         shift = rng.uniform(-5.0, 5.0, 2)
-        camera = DistortedCamera(nominal.width, nominal.height, nominal.fx * scale[0], nominal.fy * scale[1],
-                                 nominal.cx + shift[0], nominal.cy + shift[1], k1=-0.12, k2=0.04,
-                                 p1=float(rng.uniform(-5e-4, 5e-4)), p2=float(rng.uniform(-5e-4, 5e-4)),
-                                 near=nominal.near, far=nominal.far)
+        pinhole = PinholeCamera(nominal.width, nominal.height, nominal.fx * scale[0], nominal.fy * scale[1],
+                                nominal.cx + shift[0], nominal.cy + shift[1], nominal.near, nominal.far)
+        camera = DistortedCamera(pinhole, k1=-0.12, k2=0.04, p1=float(rng.uniform(-5e-4, 5e-4)),
+                                 p2=float(rng.uniform(-5e-4, 5e-4)))
         T = mounting(sim.params, rotation_deg, rng.normal(size=3), rng.uniform(-0.001, 0.001, 3))
         return cls(camera, T, 0.8, 2.0, DepthModel())
 
@@ -215,6 +215,12 @@ def add_board(sim, board: Checkerboard) -> list[int]:
                 ids.append(pybullet.createMultiBody(0.0, -1, square, basePosition=[x, y, board.height - 5e-5],
                                                     physicsClientId=cid))
     return ids
+
+
+def remove_board(sim, ids: list[int]) -> None:
+    """Take the bodies :func:`add_board` put in the sim's world away again."""
+    for body in ids:
+        pybullet.removeBody(body, physicsClientId=sim.client)
 
 
 def board_views(params: RCMParams, camera: PinholeCamera, board: Checkerboard, n_views: int,
@@ -427,8 +433,7 @@ def estimate_camera(sim, n_views: int = 20, seed: int = 0, truth: CameraTruth | 
                 found_q.append(np.asarray(q, float))
                 found_corners.append(corners)
     finally:
-        for body in ids:
-            pybullet.removeBody(body, physicsClientId=sim.client)
+        remove_board(sim, ids)
         sim.reset(saved_q)
     if len(found_q) < MIN_VIEWS:
         raise CalibrationError(
@@ -450,9 +455,8 @@ def _calibrate(sim, truth, board, q, corners) -> CalibrationResult:
         nominal.K.copy(), np.zeros(5), flags=cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_K3,
         criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-12),
     )
-    camera = DistortedCamera(nominal.width, nominal.height, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
-                             float(K[1, 2]), *(float(c) for c in np.ravel(dist)[:5]), near=nominal.near,
-                             far=nominal.far)
+    camera = DistortedCamera.from_pinhole(_pinhole_like(nominal, K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
+                                          np.ravel(dist)[:5])
     residuals = np.array([c - cv2.projectPoints(local, r, t, K, dist)[0].reshape(-1, 2)
                           for c, r, t in zip(corners, rvecs, tvecs, strict=True)])
     T_world_C = [fk(qi, sim.params) for qi in q]
@@ -478,8 +482,13 @@ def _calibrate(sim, truth, board, q, corners) -> CalibrationResult:
     )
 
 
+def _pinhole_like(like, fx, fy, cx, cy) -> PinholeCamera:
+    """A pinhole of ``like``'s size and clipping planes with other intrinsics (pixels)."""
+    return PinholeCamera(like.width, like.height, float(fx), float(fy), float(cx), float(cy), like.near, like.far)
+
+
 def _unpack(x, like: DistortedCamera) -> tuple[DistortedCamera, np.ndarray, np.ndarray]:
-    camera = DistortedCamera(like.width, like.height, *(float(v) for v in x[:8]), 0.0, near=like.near, far=like.far)
+    camera = DistortedCamera(_pinhole_like(like, *x[:4]), *(float(v) for v in x[4:8]), 0.0)
     return camera, _pose(cv2.Rodrigues(x[8:11])[0], x[11:14]), _pose(cv2.Rodrigues(x[14:17])[0], x[17:20])
 
 
@@ -540,20 +549,20 @@ class PivotResult:
         As every ``*Result``; ``ok=False`` when the needle directions are (nearly) parallel.
     centre : ndarray (3,) or None
         The remote centre in the world, m.
-    insertion_offset : float
+    insertion_offset : float or None
         The zero offset of the insertion ``d`` (m): the tip is at ``centre + (d + offset) n``.
     covariance : ndarray (4, 4) or None
         First-order covariance of ``(centre, offset)`` for the stated measurement noise, m^2.
-    rms : float
+    rms : float or None
         RMS residual of the measurements, m.
     """
 
     ok: bool
     message: str
     centre: np.ndarray | None
-    insertion_offset: float
+    insertion_offset: float | None
     covariance: np.ndarray | None
-    rms: float
+    rms: float | None
 
 
 def pivot_calibration(directions, insertions, tips, noise: float) -> PivotResult:
@@ -580,7 +589,7 @@ def pivot_calibration(directions, insertions, tips, noise: float) -> PivotResult
     singular = np.linalg.svd(A, compute_uv=False)
     if singular[-1] < 1e-3 * singular[0]:
         return PivotResult(False, "the needle directions are nearly parallel: the centre along them is undetermined; "
-                           "measure at several angles theta1, theta2", None, float("nan"), None, float("nan"))
+                           "measure at several angles theta1, theta2", None, None, None, None)
     x, *_ = np.linalg.lstsq(A, b, rcond=None)
     rms = float(np.sqrt(np.mean((A @ x - b) ** 2)))
     covariance = noise ** 2 * np.linalg.inv(A.T @ A)
@@ -683,23 +692,6 @@ def click_covariance(jacobian: np.ndarray, sigmas) -> tuple[np.ndarray, np.ndarr
 # --- the exercises of notebooks/07_calibration.ipynb ----------------------------------------------
 
 
-def _check(name: str, cases, tolerance: str):
-    """Run ``(label, case)`` pairs as :mod:`rcm_edu.exercises` does: a case returns None or how it fails."""
-    from .exercises import CheckResult
-
-    failures = []
-    for label, case in cases:
-        try:
-            problem = case()
-        except NotImplementedError:
-            problem = "not implemented yet (the function raises NotImplementedError)"
-        except Exception as exc:  # a student's bug is reported, not raised
-            problem = f"raised {type(exc).__name__}: {exc}"
-        if problem is not None:
-            failures.append(f"{label}: {problem}")
-    return CheckResult(name, len(cases), tuple(failures), tolerance)
-
-
 def check_pivot(student_pivot, n: int = 20):
     """Exercise 1 of notebook 07: ``student_pivot(directions, insertions, tips)`` returns the remote centre (3,), m.
 
@@ -713,6 +705,8 @@ def check_pivot(student_pivot, n: int = 20):
     >>> check_pivot(lambda n, d, p: np.mean(p - d[:, None] * n, axis=0)).ok
     False
     """
+    from .exercises import _run  # the course's one checker loop: a student's exception is reported, not raised
+
     rng = np.random.default_rng(71)
     noise = 3e-4
 
@@ -734,7 +728,7 @@ def check_pivot(student_pivot, n: int = 20):
         n_dir = np.repeat(directions, 3, axis=0)
         d = rng.uniform(0.05, 0.25, len(n_dir))
         cases.append((f"case {i}", lambda c=centre, o=offset, nd=n_dir, dd=d: case(c, o, nd, dd)))
-    return _check("check_pivot", cases, "4 sigma of the true centre")
+    return _run("check_pivot", cases, "4 sigma of the true centre")
 
 
 def check_tip_spread(student_spread, n: int = 50):
@@ -749,6 +743,8 @@ def check_tip_spread(student_spread, n: int = 50):
     >>> check_tip_spread(lambda J, s: float(np.sum(np.linalg.norm(J, axis=0) * s))).ok
     False
     """
+    from .exercises import _run
+
     rng = np.random.default_rng(72)
 
     def case(J, s):
@@ -763,4 +759,4 @@ def check_tip_spread(student_spread, n: int = 50):
         k = int(rng.integers(2, 14))
         J, s = rng.normal(0.0, 1e-3, (3, k)), rng.uniform(0.1, 2.0, k)
         cases.append((f"case {i}", lambda J=J, s=s: case(J, s)))
-    return _check("check_tip_spread", cases, "1e-09 relative")
+    return _run("check_tip_spread", cases, "1e-09 relative")

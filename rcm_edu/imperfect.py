@@ -20,7 +20,7 @@ import numpy as np
 from .camera import PinholeCamera, image_to_camera
 from .errors import InputError
 from .params import RCMParams
-from .validation import as_vectors, broadcast_shape, check_finite, integer, real, real_array
+from .validation import as_vectors, broadcast_shape, check_finite, instance, integer, real, real_array
 
 #: Fixed-point iterations of :meth:`DistortedCamera.undistort` (OpenCV's ``undistortPoints`` uses 5 by default;
 #: 30 bring the five-term model to float precision for the distortions this course uses, |k1| <= 0.3).
@@ -34,42 +34,36 @@ class DistortedCamera:
     A point ``(X, Y, Z)`` of the optical frame goes to ``(x, y) = (X/Z, Y/Z)``, then with
     ``r^2 = x^2 + y^2`` to ``x' = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)``,
     ``y' = y (1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y^2) + 2 p2 x y``, then to the pixel
-    ``(fx x' + cx, fy y' + cy)``, as ``cv2.projectPoints`` does.
+    ``(fx x' + cx, fy y' + cy)``, as ``cv2.projectPoints`` does. Not a :class:`PinholeCamera` (the
+    renderer cannot draw the distortion): :mod:`rcm_edu.calibration` renders it through ``cv2.remap``.
 
     Attributes
     ----------
-    width, height, fx, fy, cx, cy, near, far
-        As :class:`~rcm_edu.camera.PinholeCamera` (pixels; m).
+    pinhole : PinholeCamera
+        The same camera without distortion: size, focal lengths and principal point (pixels), clipping planes (m).
     k1, k2, k3 : float
         Radial distortion coefficients (dimensionless; ``k1 < 0`` is barrel distortion).
     p1, p2 : float
         Tangential distortion coefficients (dimensionless).
 
-    >>> cam = DistortedCamera(640, 480, 500.0, 500.0, 319.5, 239.5, k1=-0.2)
+    >>> cam = DistortedCamera(PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5), k1=-0.2)
     >>> cam.camera_to_pixel([0.1, 0.0, 0.2]).round(3)  # x = 0.5: x' = 0.5 (1 - 0.2 * 0.25) = 0.475
     array([557. , 239.5])
     >>> cam.pixel_to_camera(557.0, 239.5, 0.2).round(6)
     array([0.1, 0. , 0.2])
     """
 
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
+    pinhole: PinholeCamera
     k1: float = 0.0
     k2: float = 0.0
     p1: float = 0.0
     p2: float = 0.0
     k3: float = 0.0
-    near: float = 0.01
-    far: float = 2.0
 
     def __post_init__(self):
-        self.pinhole  # noqa: B018 -- PinholeCamera checks the size, focal lengths, principal point and planes
+        instance(self.pinhole, PinholeCamera, "pinhole", "DistortedCamera")
         for name in ("k1", "k2", "p1", "p2", "k3"):
-            real(getattr(self, name), name, "DistortedCamera")
+            object.__setattr__(self, name, real(getattr(self, name), name, "DistortedCamera"))
 
     @classmethod
     def from_pinhole(cls, camera: PinholeCamera, distortion=(0.0, 0.0, 0.0, 0.0, 0.0)) -> DistortedCamera:
@@ -77,13 +71,16 @@ class DistortedCamera:
         coefficients = as_vectors(distortion, "distortion", size=5, where="DistortedCamera.from_pinhole")
         if coefficients.shape != (5,):
             raise InputError(f"DistortedCamera.from_pinhole: distortion must be 5 numbers, got {coefficients.shape}")
-        return cls(camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy,
-                   *(float(c) for c in coefficients), near=camera.near, far=camera.far)
+        return cls(camera, *(float(c) for c in coefficients))
 
-    @property
-    def pinhole(self) -> PinholeCamera:
-        """The same camera without distortion."""
-        return PinholeCamera(self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.near, self.far)
+    width = property(lambda self: self.pinhole.width, doc="Image width, pixels.")
+    height = property(lambda self: self.pinhole.height, doc="Image height, pixels.")
+    fx = property(lambda self: self.pinhole.fx, doc="Focal length along u, pixels.")
+    fy = property(lambda self: self.pinhole.fy, doc="Focal length along v, pixels.")
+    cx = property(lambda self: self.pinhole.cx, doc="Principal point u, pixels.")
+    cy = property(lambda self: self.pinhole.cy, doc="Principal point v, pixels.")
+    near = property(lambda self: self.pinhole.near, doc="Near clipping plane, m.")
+    far = property(lambda self: self.pinhole.far, doc="Far plane (no surface at and beyond it), m.")
 
     @property
     def K(self) -> np.ndarray:

@@ -24,6 +24,7 @@ from rcm_edu.calibration import (
     measured_frame,
     motion_axis_spread_deg,
     pivot_calibration,
+    remove_board,
     render_truth,
     rotation_angle_deg,
 )
@@ -32,7 +33,8 @@ from rcm_edu.frame import Frame
 from rcm_edu.imperfect import DepthModel, DistortedCamera, mounting, robust_depth, rotation_about
 from rcm_edu.kinematics import fk
 
-LENS = DistortedCamera(1280, 720, 1115.0, 1102.0, 644.0, 355.0, k1=-0.12, k2=0.04, p1=3e-4, p2=-2e-4, k3=0.01)
+LENS = DistortedCamera(PinholeCamera(1280, 720, 1115.0, 1102.0, 644.0, 355.0), k1=-0.12, k2=0.04, p1=3e-4, p2=-2e-4,
+                       k3=0.01)
 
 
 @pytest.fixture(scope="module")
@@ -100,10 +102,7 @@ def test_rendered_board_corners_are_where_opencv_projects_them_through_the_truth
         sim.reset(q)
         frame = render_truth(sim, truth, np.random.default_rng(0))
     finally:
-        for body in ids:
-            import pybullet
-
-            pybullet.removeBody(body, physicsClientId=sim.client)
+        remove_board(sim, ids)
     T_cam_world = np.linalg.inv(sim.link_pose(sim.tip_link) @ truth.T_c_cam)
     rvec = cv2.Rodrigues(T_cam_world[:3, :3])[0]
     expected = cv2.projectPoints(board.object_points(), rvec, T_cam_world[:3, 3], truth.camera.K,
@@ -327,8 +326,8 @@ def test_first_order_budget_agrees_with_monte_carlo_within_20_percent():
     (lambda sim: robust_depth(np.zeros((5, 5)), np.ones((5, 5)), 2, 2, window=4), "odd"),
     (lambda sim: robust_depth(np.zeros((5, 5)), np.ones((5, 5)), float("nan"), 2), "u"),
     (lambda sim: DepthModel(noise_at_1m=-0.1), "noise_at_1m"),
-    (lambda sim: DistortedCamera(640, 480, 500.0, 500.0, 319.5, 239.5, k1=float("nan")), "k1"),
-    (lambda sim: DistortedCamera(640, 480, -5.0, 500.0, 319.5, 239.5), "fx"),
+    (lambda sim: DistortedCamera(PinholeCamera(640, 480, 500.0, 500.0, 319.5, 239.5), k1=float("nan")), "k1"),
+    (lambda sim: DistortedCamera((640, 480, 500.0, 500.0, 319.5, 239.5)), "pinhole"),
 ])
 def test_bad_input_raises_a_value_error_naming_the_argument(sim, call, match):
     with pytest.raises(ValueError, match=match):
