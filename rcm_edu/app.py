@@ -55,6 +55,7 @@ from ipyevents import Event
 from . import kinematics
 from .camera import PinholeCamera, world_to_camera
 from .errors import ClosedError, InputError, InputTypeError
+from .frame import Frame
 from .params import CameraSpec
 from .pictures import depth_image, jpeg, mark_pixel, render_from, segmentation_image
 from .pipeline import (
@@ -66,7 +67,7 @@ from .pipeline import (
     plan_fields,
 )
 from .query import RESOLUTIONS
-from .sim import Frame, RCMSim
+from .sim import RCMSim
 from .validation import check_image_size, describe, flag, instance, integer
 
 if TYPE_CHECKING:

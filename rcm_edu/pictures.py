@@ -13,7 +13,8 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from ._pybullet import pybullet
-from .sim import Frame, RCMSim
+from .frame import Frame
+from .sim import RCMSim
 
 
 def render_from(sim: RCMSim, q) -> Frame:

@@ -15,39 +15,22 @@ from pathlib import Path
 
 import numpy as np
 
-from . import control
+from . import control, motion
 from ._pybullet import pybullet
 from .camera import PinholeCamera, linearize_depth
-from .errors import (
-    ClosedError,
-    InputError,
-    InputTypeError,
-    JointLimitError,
-    SimClosedError,
-    UnreachableError,
-)
-from .frame import Frame  # also re-exported: ``from rcm_edu.sim import Frame`` works until the merge moves its users
+from .errors import ClosedError, InputError, SimClosedError
+from .frame import Frame
 from .frustum import projection_matrix, view_matrix
-from .kinematics import ik, tip_position
+from .motion import CONTROL_TIME_STEP, run_to_end
 from .params import CameraSpec, RCMParams
 from .robot import JOINT_NAMES, LINK_NAMES, urdf
 from .scene import Box, Scene, Sphere, cast_rays, default_scene
-from .validation import (
-    as_vectors,
-    choice,
-    default,
-    flag,
-    instance,
-    integer,
-    motion_time,
-    real,
-    real_array,
-)
+from .validation import as_vectors, default, flag, instance, integer, real
 
+#: ``from rcm_edu.sim import _run_to_end`` (tests/test_pipeline.py) works until the merge moves it to motion.run_to_end
+_run_to_end = run_to_end
 #: Gravity in the world frame, m/s^2.
 GRAVITY = (0.0, 0.0, -9.81)
-#: Physics and control step of :meth:`RCMSim.run`, s of simulated time (1 kHz).
-CONTROL_TIME_STEP = 1e-3
 #: Collision filter groups (bits): the table and targets, and the robot's links.
 SCENE_GROUP, ROBOT_GROUP = 1, 2
 #: How far past its limit each joint ``(theta1, theta2, d)`` may be left by PyBullet and still count as at
@@ -59,17 +42,6 @@ SCENE_GROUP, ROBOT_GROUP = 1, 2
 #: 0 to 0.2 kg unknown to the model) up to 3.1e-6 m; 2e-5 m is 6 times that and moves the tip 20
 #: micrometres. Beyond these a joint really is outside its limits.
 LIMIT_TOLERANCE = (1e-4, 1e-4, 2e-5)
-#: The most waypoints :meth:`RCMSim.move_joints_steps` takes in one call.
-MAX_WAYPOINTS = 16
-
-
-def _run_to_end(steps):
-    """Run a generator of :meth:`RCMSim.run_steps` or :meth:`RCMSim.move_tip_steps` to its end; its return value."""
-    while True:
-        try:
-            next(steps)
-        except StopIteration as stop:
-            return stop.value
 
 
 def _world_with_robot(params: RCMParams) -> tuple[int, int]:
@@ -88,6 +60,72 @@ def _world_with_robot(params: RCMParams) -> tuple[int, int]:
 def _disconnect(client: int) -> None:
     if pybullet.getConnectionInfo(physicsClientId=client)["isConnected"]:
         pybullet.disconnect(physicsClientId=client)
+
+
+def _add_body(client: int, shape: Box | Sphere) -> int:
+    """A static body (mass 0: nothing pushes it) with the shape's exact geometry and colour."""
+    if isinstance(shape, Box):
+        col = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=shape.half_extents, physicsClientId=client)
+        vis = pybullet.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=shape.half_extents, rgbaColor=shape.rgba, physicsClientId=client
+        )
+        orientation = (0.0, 0.0, math.sin(shape.yaw / 2), math.cos(shape.yaw / 2))
+    elif isinstance(shape, Sphere):
+        col = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=shape.radius, physicsClientId=client)
+        vis = pybullet.createVisualShape(
+            pybullet.GEOM_SPHERE, radius=shape.radius, rgbaColor=shape.rgba, physicsClientId=client
+        )
+        orientation = (0.0, 0.0, 0.0, 1.0)
+    else:
+        raise InputError(f"scene shapes must be Box or Sphere, got {type(shape).__name__}")
+    return pybullet.createMultiBody(
+        baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis, basePosition=shape.center,
+        baseOrientation=orientation, physicsClientId=client,
+    )
+
+
+def _joints_and_links(client: int, robot: int) -> tuple[dict[str, int], dict[str, int]]:
+    """The robot's joint indices by joint name and link indices by link name (a link's index is its joint's)."""
+    joints, links = {}, {}
+    for j in range(pybullet.getNumJoints(robot, physicsClientId=client)):
+        info = pybullet.getJointInfo(robot, j, physicsClientId=client)
+        joints[info[1].decode()] = j
+        links[info[12].decode()] = j
+    return joints, links
+
+
+def _pinhole(camera, default_camera, where: str) -> PinholeCamera:
+    """``camera`` as a :class:`PinholeCamera` (a :class:`CameraSpec` made into one); None is ``default_camera``,
+    or the default spec's camera when that is None too."""
+    instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", where)
+    if camera is None and default_camera is not None:
+        return default_camera
+    return camera if isinstance(camera, PinholeCamera) else PinholeCamera.from_spec(camera)
+
+
+def _camera_image(client: int, cam: PinholeCamera, T_world_cam: np.ndarray) -> tuple[np.ndarray, ...]:
+    """TinyRenderer's image of ``cam`` at ``T_world_cam``: colour (h, w, 3) uint8, metric depth (m) and body ids,
+    through the view and projection matrices of :mod:`rcm_edu.frustum`."""
+    _, _, rgba, buffer, seg = pybullet.getCameraImage(
+        cam.width, cam.height, view_matrix(T_world_cam), projection_matrix(cam),
+        renderer=pybullet.ER_TINY_RENDERER, physicsClientId=client,
+    )
+    shape = (cam.height, cam.width)
+    rgb = np.ascontiguousarray(np.reshape(rgba, (*shape, 4))[..., :3], dtype=np.uint8)
+    depth = linearize_depth(np.reshape(buffer, shape), cam.near, cam.far)
+    return rgb, depth, np.reshape(seg, shape).astype(np.int32)
+
+
+def _set_collisions(client: int, robot: int, scene_bodies: tuple[int, ...], enabled: bool) -> None:
+    """Whether the robot's links and the (static) scene bodies collide, by their filter groups and masks."""
+    for link in range(-1, pybullet.getNumJoints(robot, physicsClientId=client)):
+        pybullet.setCollisionFilterGroupMask(robot, link, ROBOT_GROUP, SCENE_GROUP if enabled else 0,
+                                             physicsClientId=client)
+    for body in scene_bodies:
+        mask = SCENE_GROUP | (ROBOT_GROUP if enabled else 0)
+        pybullet.setCollisionFilterGroupMask(body, -1, SCENE_GROUP, mask, physicsClientId=client)
+        # The fixed base and the static scene never move: no contacts between them, as by default.
+        pybullet.setCollisionFilterPair(robot, body, -1, -1, 0, physicsClientId=client)
 
 
 class RCMSim:
@@ -134,25 +172,19 @@ class RCMSim:
     def __init__(self, params: RCMParams | None = None, camera: PinholeCamera | CameraSpec | None = None,
                  seed: int = 0, scene: Scene | None = None):
         self.params = default(params, RCMParams, "params", "RCMSim")
-        instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", "RCMSim")
-        if camera is None or isinstance(camera, CameraSpec):
-            camera = PinholeCamera.from_spec(camera)
-        self.camera = camera
+        self.camera = _pinhole(camera, None, "RCMSim")
         seed = integer(seed, "seed", "RCMSim")
         self.scene = default_scene(seed) if scene is None else instance(scene, Scene, "scene", "RCMSim")
         self._client, self.robot_id = _world_with_robot(self.params)
         self._finalizer = weakref.finalize(self, _disconnect, self._client)
-        links, joints = {}, {}
-        for j in range(pybullet.getNumJoints(self.robot_id, physicsClientId=self.client)):
-            info = pybullet.getJointInfo(self.robot_id, j, physicsClientId=self.client)
-            joints[info[1].decode()] = j
-            links[info[12].decode()] = j
+        self._model, self._tip_mass, self._acceleration_limits = None, None, {}  # made when first asked for
+        joints, links = _joints_and_links(self._client, self.robot_id)
         self.joint_indices = tuple(joints[name] for name in JOINT_NAMES)
         self.link_indices = {name: links.get(name, -1) for name in LINK_NAMES}
         self.tip_link = self.link_indices["tip"]
         self.camera_link = self.link_indices["camera"]
-        self.table_id = self._add_body(self.scene.table)
-        self.target_ids = tuple(self._add_body(t) for t in self.scene.targets)
+        self.table_id = _add_body(self._client, self.scene.table)
+        self.target_ids = tuple(_add_body(self._client, t) for t in self.scene.targets)
         self.names = {self.robot_id: "robot", self.table_id: "table"}
         self.names.update({i: t.name for i, t in zip(self.target_ids, self.scene.targets, strict=True)})
         self.set_robot_collisions(True)
@@ -168,28 +200,6 @@ class RCMSim:
         if not self._finalizer.alive:
             raise SimClosedError(f"this RCMSim is closed (it was PyBullet client {self._client}): make a new one")
         return self._client
-
-    def _add_body(self, shape: Box | Sphere) -> int:
-        """A static body (mass 0: nothing pushes it) with the shape's exact geometry and colour."""
-        cid = self.client
-        if isinstance(shape, Box):
-            col = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=shape.half_extents, physicsClientId=cid)
-            vis = pybullet.createVisualShape(
-                pybullet.GEOM_BOX, halfExtents=shape.half_extents, rgbaColor=shape.rgba, physicsClientId=cid
-            )
-            orientation = (0.0, 0.0, math.sin(shape.yaw / 2), math.cos(shape.yaw / 2))
-        elif isinstance(shape, Sphere):
-            col = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=shape.radius, physicsClientId=cid)
-            vis = pybullet.createVisualShape(
-                pybullet.GEOM_SPHERE, radius=shape.radius, rgbaColor=shape.rgba, physicsClientId=cid
-            )
-            orientation = (0.0, 0.0, 0.0, 1.0)
-        else:
-            raise InputError(f"scene shapes must be Box or Sphere, got {type(shape).__name__}")
-        return pybullet.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis, basePosition=shape.center,
-            baseOrientation=orientation, physicsClientId=cid,
-        )
 
     # --- state ----------------------------------------------------------------------------
 
@@ -259,15 +269,7 @@ class RCMSim:
         the same result).
         """
         enabled = flag(enabled, "enabled", "RCMSim.set_robot_collisions")
-        cid = self.client
-        for link in range(-1, pybullet.getNumJoints(self.robot_id, physicsClientId=cid)):
-            pybullet.setCollisionFilterGroupMask(self.robot_id, link, ROBOT_GROUP, SCENE_GROUP if enabled else 0,
-                                                 physicsClientId=cid)
-        for body in (self.table_id, *self.target_ids):
-            mask = SCENE_GROUP | (ROBOT_GROUP if enabled else 0)
-            pybullet.setCollisionFilterGroupMask(body, -1, SCENE_GROUP, mask, physicsClientId=cid)
-            # The fixed base and the static scene never move: no contacts between them, as by default.
-            pybullet.setCollisionFilterPair(self.robot_id, body, -1, -1, 0, physicsClientId=cid)
+        _set_collisions(self.client, self.robot_id, (self.table_id, *self.target_ids), enabled)
 
     def scene_hit(self, start, end) -> tuple[int, np.ndarray] | None:
         """The first table or target surface on the segment ``start -> end`` (world, m), or None.
@@ -304,21 +306,11 @@ class RCMSim:
         >>> abs(float(frame.pixel_to_world(10, 45)[2])) < 1e-5  # a pixel on the table top, z = 0
         True
         """
-        instance(camera, (PinholeCamera, CameraSpec, type(None)), "camera", "RCMSim.render")
-        cam = self.camera if camera is None else camera
-        if isinstance(cam, CameraSpec):
-            cam = PinholeCamera.from_spec(cam)
+        cam = _pinhole(camera, self.camera, "RCMSim.render")
         T = self.camera_pose()
-        _, _, rgba, buffer, seg = pybullet.getCameraImage(
-            cam.width, cam.height, view_matrix(T), projection_matrix(cam),
-            renderer=pybullet.ER_TINY_RENDERER, physicsClientId=self.client,
-        )
-        shape = (cam.height, cam.width)
-        rgb = np.ascontiguousarray(np.reshape(rgba, (*shape, 4))[..., :3], dtype=np.uint8)
-        depth = linearize_depth(np.reshape(buffer, shape), cam.near, cam.far)
-        return Frame(rgb, depth, np.reshape(seg, shape).astype(np.int32), cam, T, self.q)
+        return Frame(*_camera_image(self.client, cam, T), cam, T, self.q)
 
-    # --- control (rcm_edu.control): trajectories under the controllers, in simulated time --
+    # --- motion under physics: rcm_edu.motion runs it; the controllers' model and the payload are the sim's --
 
     @property
     def model(self) -> RobotModel:
@@ -328,14 +320,14 @@ class RCMSim:
         is a disturbance the controllers do not know of.
         """
         self.client  # noqa: B018 -- a closed sim has no model (SimClosedError), not even the closed one it had
-        if getattr(self, "_model", None) is None:
+        if self._model is None:
             self._model = RobotModel(self.params)
         return self._model
 
     def set_payload(self, mass: float) -> None:
         """Add ``mass`` (kg) at the needle tip (the tip link), in the simulated robot only; 0 removes it."""
         mass = real(mass, "mass", "RCMSim.set_payload", low=0.0, unit="kg")
-        if getattr(self, "_tip_mass", None) is None:
+        if self._tip_mass is None:
             self._tip_mass = pybullet.getDynamicsInfo(self.robot_id, self.tip_link, physicsClientId=self.client)[0]
         pybullet.changeDynamics(self.robot_id, self.tip_link, mass=self._tip_mass + mass, physicsClientId=self.client)
 
@@ -343,323 +335,72 @@ class RCMSim:
     def payload(self) -> float:
         """The mass added at the tip by :meth:`set_payload`, kg."""
         mass = pybullet.getDynamicsInfo(self.robot_id, self.tip_link, physicsClientId=self.client)[0]
-        return 0.0 if getattr(self, "_tip_mass", None) is None else mass - self._tip_mass
+        return 0.0 if self._tip_mass is None else mass - self._tip_mass
 
     def run(self, trajectory, controller, hold: float = 0.3, time_step: float = CONTROL_TIME_STEP,
             effort_limits=None) -> control.Response:
         """Follow ``trajectory`` under ``controller`` to its end: :meth:`run_steps` run to completion."""
-        motion = self._motion(trajectory, controller, hold, time_step, effort_limits, 50, "RCMSim.run")
-        return _run_to_end(self._run_steps(*motion))
+        return run_to_end(motion.run_steps(self, trajectory, controller, hold, time_step, effort_limits, 50,
+                                           "RCMSim.run"))
 
     def run_steps(self, trajectory, controller, hold: float = 0.3, time_step: float = CONTROL_TIME_STEP,
                   effort_limits=None, chunk: int = 50):
-        """Follow ``trajectory`` from the current state under ``controller`` for its duration plus ``hold`` (s).
+        """Follow ``trajectory`` from the current state under ``controller`` (any
+        :class:`~rcm_edu.control.Controller`) for its duration plus ``hold`` (s), in steps of ``time_step`` (s).
 
-        ``controller`` is any :class:`~rcm_edu.control.Controller`: its ``reset()`` runs once, then its
-        ``command(step)`` once per physics step of ``time_step`` (s, simulated time; PyBullet's previous step
-        is restored afterwards), given a :class:`~rcm_edu.control.ControlStep` (the joints read now, the
-        trajectory's reference, :attr:`model` and the effort limits). A
-        :class:`~rcm_edu.control.JointEfforts` command is clipped to ``effort_limits`` (default
-        :func:`rcm_edu.control.effort_limits`) and applied in TORQUE_CONTROL, with PyBullet's motors
-        switched off (VELOCITY_CONTROL with force 0); a :class:`~rcm_edu.control.PositionTarget`
-        runs PyBullet's POSITION_CONTROL with those limits as its maximum forces. Afterwards the joints hold
-        the final pose with POSITION_CONTROL. :class:`~rcm_edu.control.PDGravity` and
-        :class:`~rcm_edu.control.ComputedTorque` command efforts (their integral of the error stops while an
-        effort saturates), :class:`~rcm_edu.control.BuiltinPosition` a position target.
-
-        Every command sent is stepped: the log's last state gets none (PyBullet would add a torque
-        sent after the last step to the next motion's first step), and its ``tau`` row repeats the
-        effort of the step that led to it.
-
-        Returns a generator, so that a caller (the click app) can render or serve events between
-        chunks: it yields the simulated time (s) every ``chunk`` physics steps, just before the
-        step's command is sent, starting at t = 0, and returns the :class:`~rcm_edu.control.Response`.
-        Closing it early stops the motion where it is (the joints then hold that pose).
-
-        Bounded work: ``time_step`` lies in [1e-4, 0.01] s and the motion, ``trajectory.duration + hold``,
-        lasts at most :data:`~rcm_edu.validation.MAX_MOTION_TIME` s. Bad arguments raise
-        :class:`~rcm_edu.errors.InputError` here, when it is called, not at the generator's first step.
+        A generator of the simulated time every ``chunk`` physics steps that returns the logged
+        :class:`~rcm_edu.motion.SimResponse`: :func:`rcm_edu.motion.run_steps` says how.
         """
-        return self._run_steps(*self._motion(trajectory, controller, hold, time_step, effort_limits, chunk,
-                                             "RCMSim.run_steps"))
-
-    def _motion(self, trajectory, controller, hold, time_step, effort_limits, chunk, where: str) -> tuple:
-        """The arguments of :meth:`run_steps` checked, for :meth:`_run_steps`: errors name ``where``."""
-        self.client  # noqa: B018 -- a closed sim raises SimClosedError when called, not at the first step
-        chunk = integer(chunk, "chunk", where, low=1, unit="physics steps")
-        control.check_controller(controller, "controller", where)
-        if not callable(trajectory) or not hasattr(trajectory, "duration"):
-            raise InputTypeError(f"{where}: trajectory must be a rcm_edu.control trajectory, got "
-                                 f"{type(trajectory).__name__}")
-        duration = motion_time(trajectory.duration, "trajectory.duration", where)
-        hold = motion_time(hold, "hold", where)
-        motion_time(duration + hold, "trajectory.duration + hold", where)
-        limits = (control.effort_limits() if effort_limits is None
-                  else as_vectors(effort_limits, "effort_limits", where=where))
-        if limits.shape != (3,) or (limits <= 0).any():
-            raise InputError(f"{where}: effort_limits must be 3 values > 0, got {limits}")
-        dt = real(time_step, "time_step", where, low=1e-4, high=0.01, unit="s")
-        return trajectory, controller, hold, dt, limits, chunk, where
-
-    def _run_steps(self, trajectory, controller, hold: float, dt: float, limits: np.ndarray, chunk: int, where: str):
-        """The generator of :meth:`run_steps`, on checked arguments (``dt`` is the time step, s); errors name
-        ``where``."""
-        cid, body, joints = self.client, self.robot_id, list(self.joint_indices)
-        n = int(math.ceil((trajectory.duration + hold) / dt - 1e-9))
-        t = dt * np.arange(n + 1)
-        q_ref, qd_ref, qdd_ref = trajectory(t)
-        log = {k: np.empty((n + 1, 3)) for k in ("q", "qd", "tau", "tip")}
-        model = self.model
-        previous_step = pybullet.getPhysicsEngineParameters(physicsClientId=cid)["fixedTimeStep"]
-        pybullet.setPhysicsEngineParameter(fixedTimeStep=dt, physicsClientId=cid)
-        motors_on = True  # PyBullet's motors (the hold's servo): TORQUE_CONTROL adds to them unless switched off
-        try:
-            controller.reset()
-            for k in range(n + 1):
-                states = pybullet.getJointStates(body, joints, physicsClientId=cid)
-                q = np.array([s[0] for s in states])
-                qd = np.array([s[1] for s in states])
-                log["q"][k], log["qd"][k] = q, qd
-                log["tip"][k] = pybullet.getLinkState(body, self.tip_link, computeForwardKinematics=True,
-                                                      physicsClientId=cid)[4]
-                if k % chunk == 0:  # before this step's command: closed here, the motion leaves none pending
-                    yield float(t[k])
-                if k == n:  # no step follows the last state, so no command: PyBullet would apply it later
-                    log["tau"][k] = log["tau"][k - 1] if k else 0.0
-                    break
-                command = controller.command(
-                    control.ControlStep(float(t[k]), dt, q, qd, q_ref[k], qd_ref[k], qdd_ref[k], model, limits))
-                if isinstance(command, control.JointEfforts):
-                    if motors_on:  # off: VELOCITY_CONTROL with force 0
-                        pybullet.setJointMotorControlArray(body, joints, pybullet.VELOCITY_CONTROL,
-                                                           forces=[0.0] * 3, physicsClientId=cid)
-                        motors_on = False
-                    tau = np.minimum(np.maximum(command.tau, -limits), limits)  # np.clip, in a third of the time
-                    pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL,
-                                                       forces=tau.tolist(), physicsClientId=cid)
-                elif isinstance(command, control.PositionTarget):
-                    motors_on = True
-                    pybullet.setJointMotorControlArray(
-                        body, joints, pybullet.POSITION_CONTROL, targetPositions=command.q.tolist(),
-                        targetVelocities=command.qd.tolist(), forces=limits.tolist(),
-                        positionGains=[command.position_gain] * 3, velocityGains=[command.velocity_gain] * 3,
-                        physicsClientId=cid,
-                    )
-                    tau = None
-                else:
-                    raise InputTypeError(f"{where}: {controller.name}'s command(step) returned "
-                                         f"{type(command).__name__}, not a rcm_edu.control.JointEfforts or "
-                                         "PositionTarget")
-                pybullet.stepSimulation(physicsClientId=cid)
-                if tau is None:  # the effort the position motors applied over that step
-                    states = pybullet.getJointStates(body, joints, physicsClientId=cid)
-                    tau = np.array([s[3] for s in states])
-                log["tau"][k] = tau
-        finally:
-            pybullet.setPhysicsEngineParameter(fixedTimeStep=previous_step, physicsClientId=cid)
-            self.hold()
-        return control.Response(t, log["q"], log["qd"], q_ref, log["tau"], log["tip"], controller.name, limits)
+        return motion.run_steps(self, trajectory, controller, hold, time_step, effort_limits, chunk,
+                                "RCMSim.run_steps")
 
     def hold(self, q=None) -> None:
         """Hold the joints at ``q`` (default: where they are) with POSITION_CONTROL at the actuator limits."""
-        q = self.q if q is None else self.params.check_q(q)
-        pybullet.setJointMotorControlArray(
-            self.robot_id, list(self.joint_indices), pybullet.POSITION_CONTROL, targetPositions=q.tolist(),
-            targetVelocities=[0.0] * 3, forces=control.effort_limits().tolist(), physicsClientId=self.client,
-        )
+        motion.hold(self, self.q if q is None else self.params.check_q(q))
 
     def default_controller(self) -> control.ComputedTorque:
-        """The controller :meth:`move_tip_to` uses: computed torque with integral action.
-
-        Gains per unit inertia from :func:`rcm_edu.control.spec_gains` for :data:`rcm_edu.control.SPEC`
-        with :data:`rcm_edu.control.MOVE_TIME_BUDGET` for the trajectory, critically damped, the
-        integral pole at half the natural frequency (it removes the error of an unmodelled payload).
-        """
-        gains = control.spec_gains(control.SPEC, np.ones(3), control.MOVE_TIME_BUDGET, integral_ratio=0.5)
-        return control.ComputedTorque(*gains, name="computed torque + integral")
+        """The moves' controller: computed torque with integral action (:func:`rcm_edu.motion.default_controller`)."""
+        return motion.default_controller()
 
     def move_tip_to(self, p, controller=None, duration: float | None = None, path: str = "joint",
                     hold: float = 0.3) -> control.MoveResult:
         """Move the tip to ``p`` (world, m) under physics: :meth:`move_tip_steps` run to completion."""
-        return _run_to_end(self._move_tip_steps(*self._move(p, controller, duration, path, hold, 50,
-                                                            "RCMSim.move_tip_to")))
+        return run_to_end(motion.move_tip_steps(self, p, controller, duration, path, hold, 50, "RCMSim.move_tip_to"))
 
     def move_tip_steps(self, p, controller=None, duration: float | None = None, path: str = "joint",
                        hold: float = 0.3, chunk: int = 50):
-        """Move the tip to ``p`` (world, m) under physics and return what happened.
+        """Move the tip to ``p`` (world, m) under physics, planned from where it is (``path`` "joint" or "line").
 
-        Plans ``ik(p, q_ref=q)`` from the current pose ``q``, then a quintic trajectory: in joint
-        space (``path="joint"``) or along the straight tip line (``path="line"``), lasting
-        ``duration`` (s) or, by default, the shortest within :func:`rcm_edu.control.velocity_limits`
-        and :meth:`acceleration_limits`. Runs it with :meth:`run` under ``controller`` (default
-        :meth:`default_controller`) and logs ``hold`` s more.
-
-        An unreachable target (or a line that leaves the workspace) gives ``ok=False``, the reason
-        in ``message`` and the robot unmoved; bad input (NaN, a wrong shape, a
-        ``duration`` or ``hold`` beyond :data:`~rcm_edu.validation.MAX_MOTION_TIME`) raises
-        :class:`~rcm_edu.errors.InputError` here, when it is called. ``ok`` is True when the tip
-        ends within ``SPEC.tolerance`` of ``p``.
-
-        Returns a generator like :meth:`run_steps` (it yields the simulated time every ``chunk``
-        physics steps, planning from the pose where it starts) that returns the
-        :class:`~rcm_edu.control.MoveResult`; :meth:`move_tip_to` runs it to the end.
+        A generator like :meth:`run_steps` that returns the :class:`~rcm_edu.control.MoveResult` (``ok=False`` and the
+        robot unmoved for an unreachable target): :func:`rcm_edu.motion.move_tip_steps` says how.
         """
-        return self._move_tip_steps(*self._move(p, controller, duration, path, hold, chunk, "RCMSim.move_tip_steps"))
-
-    def _move(self, p, controller, duration, path, hold, chunk, where: str) -> tuple:
-        """The arguments of :meth:`move_tip_steps` checked, for :meth:`_move_tip_steps`: errors name ``where``."""
-        self.client  # noqa: B018 -- a closed sim raises SimClosedError when called, not at the first step
-        p = as_vectors(p, "p", where=where)
-        if p.shape != (3,):
-            raise InputError(f"{where} takes one target p of shape (3,), got shape {p.shape}")
-        choice(path, ("joint", "line"), "path", where)
-        if duration is not None:
-            duration = motion_time(duration, "duration", where, allow_zero=False)
-        hold = motion_time(hold, "hold", where)
-        chunk = integer(chunk, "chunk", where, low=1, unit="physics steps")
-        if controller is not None and getattr(controller, "mode", None) not in ("torque", "position"):
-            raise InputTypeError(f"{where}: controller must be a rcm_edu.control controller, got "
-                                 f"{type(controller).__name__}")
-        return p, controller, duration, path, hold, chunk, where
-
-    def _move_tip_steps(self, p, controller, duration, path, hold, chunk, where):
-        """The generator of :meth:`move_tip_steps`, on checked arguments."""
-        controller = controller or self.default_controller()
-        q0 = self.q
-        try:
-            q1 = ik(p, self.params, q_ref=q0)
-            if path == "line":
-                traj = control.cartesian_line(q0, p, duration, control.velocity_limits(), self.acceleration_limits(),
-                                              self.params)
-            else:
-                traj = control.quintic(q0, q1, duration, control.velocity_limits(), self.acceleration_limits(),
-                                       self.params)
-        except (UnreachableError, JointLimitError) as exc:
-            tip = self.tip_position()
-            return control.MoveResult(False, str(exc), q0, tip, float(np.linalg.norm(tip - p)), p)
-        motion = self._motion(traj, controller, hold, CONTROL_TIME_STEP, None, chunk, where)
-        response = yield from self._run_steps(*motion)
-        tip = self.tip_position()
-        error = float(np.linalg.norm(tip - p))
-        ok = error <= control.SPEC.tolerance
-        message = (f"tip reached {1e3 * error:.3f} mm from the target in {traj.duration:.3f} s + {hold:.3f} s"
-                   + ("" if ok else f" (more than {1e3 * control.SPEC.tolerance:.1f} mm)"))
-        return control.MoveResult(ok, message, self.q, tip, error, p, response)
+        return motion.move_tip_steps(self, p, controller, duration, path, hold, chunk, "RCMSim.move_tip_steps")
 
     def move_joints_steps(self, waypoints, controller=None, duration=None, hold=0.3, chunk: int = 50):
-        """Move the joints through ``waypoints`` (k, 3) under physics, one quintic leg to each, in order.
+        """Move the joints through ``waypoints`` (k, 3) (rad, rad, m) under physics, one quintic leg to each.
 
-        The waypoints are joint values ``(theta1, theta2, d)`` (rad, rad, m), run as they are: no
-        ``ik`` turns them into tip targets and back (which would choose theta1 again near the
-        vertical, where it is free, and undo the planner's choice). Each leg is a quintic from the
-        pose where the leg starts to its waypoint, lasting ``duration`` (s; one value or one per
-        leg) or by default the shortest within :func:`rcm_edu.control.velocity_limits` and
-        :meth:`acceleration_limits`, run with :meth:`run_steps` under ``controller`` (any
-        :class:`~rcm_edu.control.Controller`, reset at each leg; default :meth:`default_controller`), then held
-        ``hold`` s (one value or one per leg).
-
-        Returns a generator that yields the simulated time since the first leg began (s) every
-        ``chunk`` physics steps of each leg and returns one :class:`~rcm_edu.control.MoveResult` per
-        waypoint; its ``target`` is the waypoint's tip (``tip_position``), ``ok`` when PyBullet's tip
-        ends within ``SPEC.tolerance`` of it. Closing it early stops the motion where it is.
-
-        Bad input raises here, when it is called: :class:`~rcm_edu.errors.InputError` for NaN, a wrong
-        shape, more than :data:`MAX_WAYPOINTS` waypoints or a motion beyond
-        :data:`~rcm_edu.validation.MAX_MOTION_TIME` s in all; :class:`~rcm_edu.errors.JointLimitError`
-        for a waypoint outside the limits.
-
-        >>> with RCMSim(camera=CameraSpec(160, 90)) as sim:
-        ...     moves = _run_to_end(sim.move_joints_steps([[0.5, -1.0, 0.2], [0.5, -1.2, 0.25]]))
-        ...     [m.ok for m in moves], bool(abs(sim.q - [0.5, -1.2, 0.25]).max() < 1e-4)
-        ([True, True], True)
+        A generator like :meth:`run_steps` that returns one :class:`~rcm_edu.control.MoveResult` per waypoint:
+        :func:`rcm_edu.motion.move_joints_steps` says how.
         """
-        where = "RCMSim.move_joints_steps"
-        self.client  # noqa: B018 -- a closed sim raises SimClosedError when called, not at the first step
-        waypoints = self.params.check_q(as_vectors(waypoints, "waypoints", where=where), name="waypoints")
-        waypoints = waypoints[None] if waypoints.shape == (3,) else waypoints
-        if waypoints.ndim != 2 or not 1 <= len(waypoints) <= MAX_WAYPOINTS:
-            raise InputError(f"{where} takes 1 to {MAX_WAYPOINTS} waypoints of shape (3,), as an array (k, 3); "
-                             f"got shape {waypoints.shape}")
-        k = len(waypoints)
-        holds = self._per_leg(hold, k, "hold", where)
-        durations = [None] * k if duration is None else self._per_leg(duration, k, "duration", where, positive=True)
-        chunk = integer(chunk, "chunk", where, low=1, unit="physics steps")
-        if controller is not None:
-            control.check_controller(controller, "controller", where)
-        starts = np.concatenate([self.q[None], waypoints[:-1]])
-        legs = [self._joint_leg(q0, q1, T) for q0, q1, T in zip(starts, waypoints, durations, strict=True)]
-        motion_time(sum(leg.duration for leg in legs) + sum(holds), "the legs' durations + holds", where)
-        return self._move_joints_steps(waypoints, controller or self.default_controller(), durations, holds, chunk,
-                                       where)
-
-    @staticmethod
-    def _per_leg(value, k: int, name: str, where: str, positive: bool = False) -> list[float]:
-        """``value`` (one duration in s, or one per leg) as ``k`` checked durations."""
-        if isinstance(value, (list, tuple, np.ndarray)):
-            values = real_array(value, name, where)
-            if values.shape != (k,):
-                raise InputError(f"{where}: {name} must be one value or {k} (one per waypoint), "
-                                 f"got shape {values.shape}")
-        else:
-            values = [value] * k
-        return [motion_time(x, f"{name}[{i}]", where, allow_zero=not positive) for i, x in enumerate(values)]
-
-    def _joint_leg(self, q0, q1, duration) -> control.JointTrajectory:
-        """The quintic of one leg: ``duration`` s, or the shortest within the velocity and acceleration limits."""
-        return control.quintic(q0, q1, duration, control.velocity_limits(), self.acceleration_limits(), self.params)
-
-    def _move_joints_steps(self, waypoints, controller, durations, holds, chunk, where):
-        """The generator of :meth:`move_joints_steps`, on checked arguments: each leg planned from where it starts."""
-        moves, elapsed = [], 0.0
-        for q1, duration, hold in zip(waypoints, durations, holds, strict=True):
-            traj = self._joint_leg(self.q, q1, duration)
-            steps = self._run_steps(*self._motion(traj, controller, hold, CONTROL_TIME_STEP, None, chunk, where))
-            try:
-                while True:
-                    try:
-                        t = next(steps)
-                    except StopIteration as stop:
-                        response = stop.value
-                        break
-                    yield elapsed + t
-            finally:
-                steps.close()  # closed early: the leg's motion ends at once (its joints held)
-            elapsed += float(response.t[-1])
-            target = tip_position(q1, self.params)
-            tip = self.tip_position()
-            error = float(np.linalg.norm(tip - target))
-            ok = error <= control.SPEC.tolerance
-            message = (f"tip reached {1e3 * error:.3f} mm from the waypoint's tip in {traj.duration:.3f} s + "
-                       f"{hold:.3f} s" + ("" if ok else f" (more than {1e3 * control.SPEC.tolerance:.1f} mm)"))
-            moves.append(control.MoveResult(ok, message, self.q, tip, error, target, response))
-        return tuple(moves)
+        return motion.move_joints_steps(self, waypoints, controller, duration, hold, chunk, "RCMSim.move_joints_steps")
 
     def acceleration_limits(self, samples: int = 256, share: float = 0.5) -> np.ndarray:
-        """Joint accelerations (rad/s^2, rad/s^2, m/s^2) that use ``share`` of each actuator's effort.
-
-        ``share * (effort limit - largest gravity load) / largest effective inertia``, both taken
-        over ``samples`` poses of the workspace (seeded) on the controllers' :attr:`model`; the rest
-        of the effort is left for feedback.
-        """
+        """Joint accelerations (rad/s^2, rad/s^2, m/s^2) that use ``share`` of each actuator's effort, the rest left
+        for feedback: :func:`rcm_edu.motion.acceleration_limits` on :attr:`model`, computed once per argument pair."""
+        where = "RCMSim.acceleration_limits"
         self.client  # noqa: B018 -- a closed sim raises SimClosedError, cached limits or not
-        samples = integer(samples, "samples", "RCMSim.acceleration_limits", low=1, high=100_000)
-        share = real(share, "share", "RCMSim.acceleration_limits", low=0.0, high=1.0, low_open=True)
-        cache = self.__dict__.setdefault("_acceleration_limits", {})
-        if (samples, share) not in cache:
-            rng = np.random.default_rng(0)
-            lim = self.params.limits
-            poses = rng.uniform(lim[:, 0], lim[:, 1], size=(samples, 3))
-            inertia = np.array([np.diag(self.model.mass_matrix(q)) for q in poses]).max(axis=0)
-            gravity = np.abs([self.model.gravity(q) for q in poses]).max(axis=0)
-            cache[samples, share] = share * (control.effort_limits() - gravity) / inertia
-        return cache[samples, share]
+        key = (integer(samples, "samples", where, low=1, high=100_000),
+               real(share, "share", where, low=0.0, high=1.0, low_open=True))
+        if key not in self._acceleration_limits:
+            self._acceleration_limits[key] = motion.acceleration_limits(self.model, *key, where=where)
+        return self._acceleration_limits[key]
 
     # --- lifetime ---------------------------------------------------------------------------
 
     def close(self) -> None:
         """Disconnect the PyBullet client, and the controllers' model if one was made (also done when
         the sim is garbage collected)."""
-        if getattr(self, "_model", None) is not None:
+        if self._model is not None:
             self._model.close()
         self._finalizer()
 
@@ -712,6 +453,12 @@ class RobotModel:
 
     @staticmethod
     def _list(x, name: str) -> list[float]:
+        """``x`` as 3 finite floats; a float array of shape (3,), what controllers pass at every step, is checked
+        fast (the full check costs several times PyBullet's inverse dynamics)."""
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (3,):
+            values = x.tolist()
+            if all(map(math.isfinite, values)):
+                return values
         x = as_vectors(x, name, where="RobotModel")
         if x.shape != (3,):
             raise InputError(f"{name} must have shape (3,), got {x.shape}")

@@ -35,7 +35,6 @@ GENERATED = {"_generated.py"}
 #: Classes longer than MAX_CLASS_LINES on main at 0e456d6, with their length then (lines): each may shrink, not grow.
 LONG_CLASSES = {
     "app.py:ClickApp": 663,  # branch pipeline: the click pipeline leaves the widget shell
-    "sim.py:RCMSim": 499,  # branch pipeline (joint waypoints); control and camera have landed
     "viz.py:Viewer": 358,  # branch viewer (transport, scene tree)
 }
 
