@@ -437,3 +437,118 @@ def test_scene_hit_is_the_first_surface_on_the_segment_exactly(small_sim):
     body, point = sim.scene_hit(top, top - [0.0, 0.0, 0.001])
     assert body == box_id and np.array_equal(point, top)
     assert sim.scene_hit(top, top) is None
+
+
+# --- the motion machinery of rcm_edu.motion, behind RCMSim's methods ----------------------------
+
+#: RCMSim's public members before the motion machinery moved to rcm_edu.motion (main at 5fbe9de), with their
+#: parameters in order (None: a property). Notebooks and the app call them so.
+RCMSIM_API = {
+    "acceleration_limits": ["samples", "share"], "camera_pose": [], "client": None, "close": [], "closed": None,
+    "default_controller": [], "hold": ["q"], "link_pose": ["link"], "model": None,
+    "move_joints_steps": ["waypoints", "controller", "duration", "hold", "chunk"],
+    "move_tip_steps": ["p", "controller", "duration", "path", "hold", "chunk"],
+    "move_tip_to": ["p", "controller", "duration", "path", "hold"], "payload": None, "q": None, "qd": None,
+    "render": ["camera"], "reset": ["q"], "run": ["trajectory", "controller", "hold", "time_step", "effort_limits"],
+    "run_steps": ["trajectory", "controller", "hold", "time_step", "effort_limits", "chunk"],
+    "scene_hit": ["start", "end"], "set_payload": ["mass"], "set_robot_collisions": ["enabled"], "tip_position": [],
+}
+
+
+def test_rcmsim_kept_every_public_member_and_its_parameters_through_the_split():
+    import inspect
+
+    members = dict(inspect.getmembers(RCMSim))
+    for name, parameters in RCMSIM_API.items():
+        assert name in members, f"RCMSim.{name} is gone"
+        if parameters is None:
+            assert isinstance(members[name], property), name
+        else:
+            assert list(inspect.signature(members[name]).parameters)[1:] == parameters, name
+
+
+@pytest.fixture(scope="module")
+def bare_sim():
+    """A sim with the table only (no targets): the moves' physics does not depend on them."""
+    from rcm_edu.scene import Scene, default_scene
+
+    with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90)), scene=Scene(default_scene().table, ())) as s:
+        yield s
+
+
+@pytest.mark.parametrize("payload", [0.0, 0.05])
+@pytest.mark.parametrize("controller", ["computed torque", "PD + gravity", "PyBullet position"])
+def test_the_tip_logged_from_the_joints_is_pybullets_tip_link_where_the_motion_yields(bare_sim, controller, payload):
+    """The oracle is PyBullet's own tip link, read by the caller at each yield of the generator (the log's
+    ``tip_measured`` must be those readings) and compared with the log's ``tip``, computed from the logged q."""
+    from rcm_edu import tip_position
+
+    sim = bare_sim
+    gains = control.spec_gains(control.SPEC, sim.model.mass_matrix(P.home).diagonal(), control.MOVE_TIME_BUDGET)
+    ctl = {"computed torque": sim.default_controller(), "PD + gravity": control.PDGravity(*gains),
+           "PyBullet position": control.BuiltinPosition()}[controller]
+    sim.set_payload(payload)
+    sim.reset([0.3, -0.9, 0.25])
+    steps, chunk, read = sim.move_tip_steps([-0.05, 0.06, 0.08], controller=ctl, chunk=37), 37, []
+    try:
+        while True:
+            next(steps)
+            read.append(sim.tip_position())
+    except StopIteration as stop:
+        result = stop.value
+    finally:
+        sim.set_payload(0.0)
+    r = result.response
+    n = len(r.t) - 1
+    assert n > 300
+    np.testing.assert_array_equal(r.tip_steps, [*range(0, n + 1, chunk), *([n] if n % chunk else [])])
+    np.testing.assert_array_equal(r.tip_measured[:len(read)], read)  # what PyBullet said at the yields
+    np.testing.assert_array_equal(r.tip_measured[-1], result.tip)  # and at the end
+    np.testing.assert_allclose(r.tip, tip_position(r.q, P), rtol=0, atol=1e-15)
+    assert np.abs(r.tip_measured - r.tip[r.tip_steps]).max() < 1e-7  # PyBullet's rounding: about 1e-8 m
+
+
+def test_a_controller_written_here_moves_the_tip_through_move_tip_to_and_the_joint_waypoints(bare_sim):
+    """Any object with a name, reset() and command(step) is a controller for the moves too (not only for run):
+    here computed torque written in the test (critically damped at 30 rad/s), not rcm_edu.control's class."""
+
+    class MyPD:
+        name = "my computed torque"
+
+        def __init__(self):
+            self.resets = 0
+
+        def reset(self):
+            self.resets += 1
+
+        def command(self, step):
+            qdd = step.qdd_ref + 900.0 * (step.q_ref - step.q) + 60.0 * (step.qd_ref - step.qd)
+            return control.JointEfforts(step.model.inverse_dynamics(step.q, step.qd, qdd))
+
+    sim, mine = bare_sim, MyPD()
+    sim.reset([0.3, -0.9, 0.25])
+    target = np.array([-0.05, 0.06, 0.08])
+    result = sim.move_tip_to(target, controller=mine, hold=0.6)
+    assert result.response.controller == "my computed torque" and mine.resets == 1
+    assert np.linalg.norm(sim.tip_position() - target) < 1e-3  # PyBullet's tip link, not the log
+    moves = _finish(sim.move_joints_steps([[0.3, -0.9, 0.25], [0.1, -1.0, 0.2]], controller=mine, hold=0.6))
+    assert mine.resets == 3 and all(np.linalg.norm(m.tip - m.target) < 1e-3 for m in moves)
+
+
+def _finish(steps):
+    """The return value of a motion generator run to its end."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as stop:
+            return stop.value
+
+
+def test_the_models_fast_check_still_refuses_a_nan_or_an_infinity_in_a_float_array():
+    with RCMSim(camera=PinholeCamera.from_spec(CameraSpec(160, 90))) as sim:
+        model = sim.model
+        q, zero = np.array(P.home, dtype=float), np.zeros(3)
+        np.testing.assert_array_equal(model.inverse_dynamics(q, zero, zero), model.gravity(list(P.home)))
+        for bad in (np.array([np.nan, 0.0, 0.0]), np.array([0.0, np.inf, 0.0])):
+            with pytest.raises(InputError, match="qd must be finite"):
+                model.inverse_dynamics(q, bad, zero)
