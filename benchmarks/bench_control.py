@@ -63,6 +63,12 @@ def spec_rows(sim, payload=0.0):
 
 
 def rate_rows(sim):
+    """The controlled move's rate against a bare stepSimulation loop of as many steps, timed alternately (same load).
+
+    Both loops step the same world at 1 kHz; the move adds what a student's ``move_tip_to`` costs: planning, the
+    controller, the log (the tip computed from the logged joints afterwards, PyBullet's tip link read every 50
+    steps, where the motion yields, as the check of it).
+    """
     q0, p1 = c.random_moves(1, seed=1, params=P)[0]
     ctrl = sim.default_controller()
 
@@ -76,10 +82,11 @@ def rate_rows(sim):
         for _ in range(n):
             pybullet.stepSimulation(physicsClientId=sim.client)
 
-    simulated = move().t[-1]
-    steps = int(round(simulated / 1e-3))
+    response = move()
+    simulated, steps = float(response.t[-1]), len(response.t) - 1  # one stepSimulation per logged row but the last
+    gap = float(np.abs(response.tip_measured - response.tip[response.tip_steps]).max())
     rates, bare_rates = [], []
-    for _ in range(7):
+    for _ in range(15):
         start = time.perf_counter()
         move()
         rates.append(simulated / (time.perf_counter() - start))
@@ -87,9 +94,12 @@ def rate_rows(sim):
         bare(steps)
         bare_rates.append(simulated / (time.perf_counter() - start))
     rate, bare_rate = float(np.median(rates)), float(np.median(bare_rates))
-    return [Row("control", f"controlled move ({simulated:.2f} s simulated, 1 kHz, computed torque + logging)",
-                "rate", rate, "sim s / wall s", "bare stepSimulation loop, same steps", rate / bare_rate,
-                note=f"bare loop: {bare_rate:.0f} sim s / wall s")]
+    p5, p95 = (float(v) for v in np.percentile(rates, [5, 95]))
+    return [Row("control", f"controlled move ({simulated:.2f} s simulated, {steps} steps at 1 kHz, computed torque "
+                "+ integral, logged)", "rate", rate, "sim s / wall s", f"bare stepSimulation loop, same {steps} steps",
+                rate / bare_rate, p5=p5, p95=p95,
+                note=f"bare loop: {bare_rate:.0f} sim s / wall s (median of 15 alternated runs); PyBullet's tip link "
+                     f"within {gap:.0e} m of the tip logged from q at the {len(response.tip_steps)} sampled steps")]
 
 
 def rows():
