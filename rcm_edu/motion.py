@@ -137,7 +137,7 @@ def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: 
 
     The loop does per step only what the physics needs: read the joints, ask the controller, apply its
     command, step. Python floats where numpy would only add its overhead to 3 numbers; the joints' states kept as
-    PyBullet returns them and turned into arrays once, after the motion; the tip computed from them then.
+    Python floats and turned into arrays once, after the motion; the tip computed from them then.
     """
     cid, body, joints, tip_link = sim.client, sim.robot_id, list(sim.joint_indices), sim.tip_link
     n = int(math.ceil((trajectory.duration + hold) / dt - 1e-9))
@@ -145,7 +145,7 @@ def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: 
     q_ref, qd_ref, qdd_ref = trajectory(t)
     times, model, high = t.tolist(), sim.model, limits.tolist()
     (lo0, lo1, lo2), (hi0, hi1, hi2) = (-limits).tolist(), high
-    states, applied = [], []  # per step: PyBullet's joint states (position, velocity, ...), the efforts applied
+    qs, qds, applied = [], [], []  # per step: the joints and their velocities as PyBullet reads them, the efforts
     tip_steps, tip_measured = [], []
     previous_step = pybullet.getPhysicsEngineParameters(physicsClientId=cid)["fixedTimeStep"]
     pybullet.setPhysicsEngineParameter(fixedTimeStep=dt, physicsClientId=cid)
@@ -153,8 +153,9 @@ def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: 
     try:
         controller.reset()
         for k in range(n + 1):
-            now = pybullet.getJointStates(body, joints, physicsClientId=cid)
-            states.append(now)
+            (q0, qd0, *_), (q1, qd1, *_), (q2, qd2, *_) = pybullet.getJointStates(body, joints, physicsClientId=cid)
+            qs.append((q0, q1, q2))
+            qds.append((qd0, qd1, qd2))
             if k % chunk == 0 or k == n:
                 tip_steps.append(k)
                 tip_measured.append(pybullet.getLinkState(body, tip_link, computeForwardKinematics=True,
@@ -164,7 +165,6 @@ def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: 
             if k == n:  # no step follows the last state, so no command: PyBullet would apply it later
                 applied.append(applied[-1] if k else [0.0] * 3)
                 break
-            (q0, qd0, *_), (q1, qd1, *_), (q2, qd2, *_) = now
             command = controller.command(control.ControlStep(
                 times[k], dt, np.array((q0, q1, q2)), np.array((qd0, qd1, qd2)), q_ref[k], qd_ref[k], qdd_ref[k],
                 model, limits))
@@ -174,7 +174,7 @@ def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: 
                                                        forces=[0.0] * 3, physicsClientId=cid)
                     motors_on = False
                 e0, e1, e2 = command.tau.tolist()
-                tau = [min(max(e0, lo0), hi0), min(max(e1, lo1), hi1), min(max(e2, lo2), hi2)]  # np.clip's, 4x faster
+                tau = [min(max(e0, lo0), hi0), min(max(e1, lo1), hi1), min(max(e2, lo2), hi2)]  # np.clip, in floats
                 pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=tau,
                                                    physicsClientId=cid)
                 pybullet.stepSimulation(physicsClientId=cid)
@@ -196,9 +196,8 @@ def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: 
     finally:
         pybullet.setPhysicsEngineParameter(fixedTimeStep=previous_step, physicsClientId=cid)
         sim.hold()
-    log = np.array([[joint[:2] for joint in now] for now in states])  # (n + 1, 3 joints, (q, qd))
-    q = log[:, :, 0]
-    return SimResponse(t, q, log[:, :, 1], q_ref, np.array(applied), tip_position(q, sim.params), controller.name,
+    q = np.array(qs)
+    return SimResponse(t, q, np.array(qds), q_ref, np.array(applied), tip_position(q, sim.params), controller.name,
                        limits, np.array(tip_steps), np.array(tip_measured))
 
 
