@@ -45,7 +45,7 @@ test: $(STAMP)
 # (a module NAME.py or a package NAME, below rcm_edu/).
 CORE_VENV := .venv-core
 CORE_MODULES := errors.py validation.py params.py _generated.py symbolic.py kinematics.py camera.py frame.py frustum.py \
-  scene.py linkage.py robot.py control
+  scene.py linkage.py robot.py control query.py
 CORE_TESTS := tests/test_kinematics.py tests/test_symbolic.py tests/test_params.py tests/test_linkage.py \
   tests/test_structure.py
 

@@ -37,16 +37,11 @@ from .validation import (
     check_clip_planes,
     check_finite,
     check_image_size,
+    first_bad,
     instance,
     real,
     real_array,
 )
-
-
-def _first(bad: np.ndarray, name: str) -> tuple[tuple[int, ...], str]:
-    """The index of the first True in ``bad`` and how to name that element (``name[i, j]``)."""
-    index = tuple(int(i) for i in np.argwhere(bad)[0]) if bad.ndim else ()
-    return index, f"{name}{list(index)}" if index else name
 
 
 def focal_length_px(size_px: float, fov_deg: float) -> float:
@@ -217,8 +212,7 @@ class PinholeCamera:
         z = p[..., 2]
         behind = z <= 0
         if behind.any():
-            index = tuple(int(i) for i in np.argwhere(behind)[0]) if behind.ndim else ()
-            where = f"p_cam{list(index)}" if index else "p_cam"
+            index, where = first_bad(behind, "p_cam")
             raise InputError(
                 f"{where} is not in front of the camera: z = {float(z[index]):.4f} m (must be > 0)"
                 + ("" if behind.sum() == 1 else f"; {int(behind.sum())} points are")
@@ -227,8 +221,7 @@ class PinholeCamera:
             pixel = np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
         beyond = ~np.isfinite(pixel).all(axis=-1)
         if beyond.any():
-            index = tuple(int(i) for i in np.argwhere(beyond)[0]) if beyond.ndim else ()
-            where = f"p_cam{list(index)}" if index else "p_cam"
+            index, where = first_bad(beyond, "p_cam")
             raise InputError(
                 f"{where} projects outside any image: z = {float(z[index]):.3g} m "
                 f"is too close to the camera plane for x = {float(p[index][0]):.3g} m, y = {float(p[index][1]):.3g} m "
@@ -266,7 +259,7 @@ def image_to_camera(xy, depth) -> np.ndarray:
     z = check_finite(depth, "depth")
     behind = z <= 0
     if behind.any():
-        index, where = _first(behind, "depth")
+        index, where = first_bad(behind, "depth")
         raise InputError(f"depth must be > 0 m (in front of the camera); {where} is {float(z[index])!r} m")
     broadcast_shape({"depth": z.shape, "xy[..., 0]": xy.shape[:-1]}, "image_to_camera")
     z, x, y = np.broadcast_arrays(z, xy[..., 0], xy[..., 1])
@@ -361,7 +354,7 @@ def linearize_depth(buffer, near: float, far: float) -> np.ndarray:
     check_clip_planes(near, far, "linearize_depth")
     outside = (b < 0) | (b > 1)
     if outside.any():
-        index, where = _first(outside, "buffer")
+        index, where = first_bad(outside, "buffer")
         raise InputError(f"depth buffer must lie in [0, 1]; {where} is {float(b[index])!r}")
     return far * near / (far - (far - near) * b)
 
@@ -376,6 +369,6 @@ def depth_to_buffer(depth, near: float, far: float) -> np.ndarray:
     check_clip_planes(near, far, "depth_to_buffer")
     outside = (z < near) | (z > far)
     if outside.any():
-        index, where = _first(outside, "depth")
+        index, where = first_bad(outside, "depth")
         raise InputError(f"depth must lie in [{near}, {far}] m; {where} is {float(z[index])!r} m")
     return far * (z - near) / (z * (far - near))

@@ -13,7 +13,7 @@ import numpy as np
 
 from .camera import Camera, camera_to_world, depth_to_points, world_to_pixel
 from .errors import InputError, InputTypeError, NoSurfaceError
-from .validation import broadcast_shape, check_finite, integer, real_array
+from .validation import broadcast_shape, check_finite, first_bad, integer, real_array
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,9 +110,9 @@ class Frame:
         iv = np.rint(np.where(inside, v, 0)).astype(int)
         seen = inside & self.surface[iv, iu]
         if not seen.all():
-            index = tuple(int(i) for i in np.argwhere(~seen)[0])
+            index, at = first_bad(~seen)
             bu, bv = float(u[index]), float(v[index])
-            where = f"pixel ({bu:g}, {bv:g})" + (f" at index {index[0] if len(index) == 1 else index}" if index else "")
+            where = f"pixel ({bu:g}, {bv:g}){at}"
             if not finite[index]:
                 reason = "is not finite"
             elif not inside[index]:

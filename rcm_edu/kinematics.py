@@ -21,7 +21,7 @@ import numpy as np
 from . import _generated
 from .errors import InputError, UnreachableError
 from .params import RCMParams
-from .validation import as_poses, as_vectors, default
+from .validation import as_poses, as_vectors, default, first_bad
 
 #: Below this horizontal distance from the remote centre's vertical (m) the target counts as
 #: straight below it: the needle is vertical and theta1 is free (it is taken from ``q_ref``).
@@ -261,11 +261,10 @@ def _check_reachable(p, theta1, theta2, d, params: RCMParams) -> None:
         bad = (under > LIMIT_TOLERANCE) | (over > LIMIT_TOLERANCE)
         if not bad.any():
             continue
-        index = tuple(int(i) for i in np.argwhere(bad)[0]) if bad.ndim else ()
+        index, where = first_bad(bad)
         v, miss_under, miss_over = float(value[index]), float(under[index]), float(over[index])
         miss, way = (miss_under, words[0]) if miss_under > 0 else (miss_over, words[1])
         target = p[index]
-        where = "" if p.ndim == 1 else f" at index {index[0] if len(index) == 1 else index}"
         count = int(bad.sum())
         more = "" if count == 1 else f" ({count} of {bad.size} targets are unreachable)"
         reason = template.format(

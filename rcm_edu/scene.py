@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .validation import as_vectors, broadcast_shape, instance
+from .validation import as_vectors, broadcast_shape, first_bad, instance
 
 #: Named colours (RGBA, 0..1) for the targets, in the order they are used.
 TARGET_COLOURS = {
@@ -123,7 +123,7 @@ def cast_rays(scene: Scene, origins, directions) -> tuple[np.ndarray, np.ndarray
     shape = broadcast_shape({"origins[..., 0]": o.shape[:-1], "directions[..., 0]": d.shape[:-1]}, "cast_rays")
     scale = np.abs(d).max(axis=-1)
     if (scale == 0).any():
-        where = f"directions{[int(i) for i in np.argwhere(scale == 0)[0]]}" if scale.ndim else "directions"
+        where = first_bad(scale == 0, "directions")[1]
         raise InputError(f"cast_rays: {where} is the zero vector; a ray needs a direction")
     # Cast along d / max|d_i| (a length in [1, sqrt(3)]: no overflow or underflow in |d|^2), then rescale t.
     o, d = np.broadcast_to(o, (*shape, 3)), np.broadcast_to(d / scale[..., None], (*shape, 3))

@@ -34,21 +34,18 @@ GENERATED = {"_generated.py"}
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
 #: Classes longer than MAX_CLASS_LINES on main at 0e456d6, with their length then (lines): each may shrink, not grow.
 LONG_CLASSES = {
-    "app.py:ClickApp": 663,  # branch pipeline: the click pipeline leaves the widget shell
     "sim.py:RCMSim": 499,  # branch pipeline (joint waypoints); control and camera have landed
     "viz.py:Viewer": 358,  # branch viewer (transport, scene tree)
 }
 
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
 #: Repeated blocks on main at 0e456d6 ("file ~ file: first line" -> lines in the block): each may shrink, not grow.
-REPEATED_BLOCKS = {
-    "app.py ~ app.py: self._begin()": 8,  # ClickApp's two motion drivers (branch pipeline: one driver)
-}
+REPEATED_BLOCKS: dict[str, int] = {}
 
 #: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (CONTRIBUTING.md). A package
 #: named here (rcm_edu/NAME/) brings all its modules.
 FLOOR = ("errors", "validation", "params", "_generated", "symbolic", "kinematics", "camera", "frame", "frustum",
-         "scene", "linkage", "robot", "control")
+         "scene", "linkage", "robot", "control", "query")
 #: The third-party packages the floor may import: pyproject's ``[project] dependencies``.
 FLOOR_DEPENDENCIES = {"numpy", "sympy"}
 #: What importing the floor must not load (the simulator, the viewer, the widgets and the other extras).
