@@ -274,6 +274,30 @@ def test_contributing_names_every_module_in_one_layer_and_the_floor_as_guarded()
     assert table["floor"] == set(FLOOR)
 
 
+def readme_layout_modules(text: str) -> set[str]:
+    """The modules of rcm_edu the README's layout table names: ``rcm_edu/x.py`` and, after it in the same cell,
+    bare ``y.py``; ``rcm_edu/pkg/`` names a package.
+
+    >>> sorted(readme_layout_modules("## Layout\\n| `rcm_edu/a.py`, `b.py` | x |\\n| `rcm_edu/c/` | y |\\n## License"))
+    ['a', 'b', 'c']
+    """
+    table = text[text.index("## Layout"):text.index("## License")]
+    names = set()
+    for row in table.splitlines():
+        cell = row.split("|")[1] if row.startswith("|") else ""
+        if "rcm_edu/" not in cell:
+            continue
+        names.update(re.findall(r"`(?:rcm_edu/)?(\w+)\.py`", cell))
+        names.update(re.findall(r"`rcm_edu/(\w+)/`", cell))
+    return names
+
+
+def test_the_readme_layout_table_names_every_module():
+    modules = {module_name(path).split(".")[0] for path in package_sources()} - {"", "__init__"}
+    named = readme_layout_modules((PACKAGE.parent / "README.md").read_text())
+    assert named == modules, f"README's layout: missing {sorted(modules - named)}, extra {sorted(named - modules)}"
+
+
 # --- each guard can fail ---------------------------------------------------------------------------------------
 
 
