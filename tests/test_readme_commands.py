@@ -31,8 +31,8 @@ README = ROOT / "README.md"
 #: Commands run elsewhere: the test targets are what CI runs; `make bench` and `make bench-readme` take minutes (the
 #: second writes the README's table: run by hand before a release); `make generate` rewrites rcm_edu/_generated.py,
 #: which tests/test_symbolic.py checks is exactly what the sympy model prints.
-RUN_ELSEWHERE = {"make test", "make test-slow", "make test-numerics", "make bench", "make bench-readme",
-                 "make generate"}
+RUN_ELSEWHERE = {"make test", "make test-slow", "make test-numerics", "make test-core", "make bench",
+                 "make bench-readme", "make generate"}
 SERVER_START_S = 90
 
 
