@@ -1,7 +1,5 @@
-"""Camera and simulator benchmarks: whole-frame deprojection, render(), and batch ik against
-PyBullet's calculateInverseKinematics on the same URDF."""
-
-import time
+"""Camera and simulator benchmarks: whole-frame deprojection, render(), the exact scene caster, and ik against
+PyBullet's calculateInverseKinematics on the same URDF, one point per call on both sides."""
 
 import numpy as np
 import pybullet
@@ -11,7 +9,7 @@ from rcm_edu.camera import depth_to_points
 from rcm_edu.frustum import projection_matrix, view_matrix
 from rcm_edu.scene import cast_rays
 
-from .harness import Row, accuracy_row, median_time, timing_row
+from .harness import accuracy_row, median_time, timing_row
 
 P = RCMParams()
 LOOP_PIXELS = 2000
@@ -30,6 +28,15 @@ def seed_matrices_point(u, v, z, f, u0, v0, q, params):
     return (W_A @ A_B @ B_C @ C_cam @ np.append(p_cam, 1.0))[:3]
 
 
+def seed_matrices_frame(depth, f, u0, v0, T_world_cam):
+    """Every pixel the seed's way, vectorised: ``inv(K)`` once, then one matrix product for the whole frame."""
+    h, w = depth.shape
+    K_inv = np.linalg.inv(np.array([[f, 0.0, u0], [0.0, f, v0], [0.0, 0.0, 1.0]]))
+    v, u = np.mgrid[0:h, 0:w]
+    p_cam = (np.stack([u, v, np.ones_like(u)], axis=-1) @ K_inv.T) * depth[..., None]
+    return p_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+
+
 def deprojection_rows(sim, frame):
     cam = frame.camera
     rng = np.random.default_rng(0)
@@ -40,16 +47,23 @@ def deprojection_rows(sim, frame):
         return [seed_matrices_point(u[i], v[i], z[i], cam.fx, cam.cx, cam.cy, frame.q, sim.params)
                 for i in range(LOOP_PIXELS)]
 
-    fast = median_time(lambda: depth_to_points(frame.depth, cam, frame.T_world_cam), repeat=7)
+    def vectorised():
+        return seed_matrices_frame(frame.depth, cam.fx, cam.cx, cam.cy, frame.T_world_cam)
+
+    cloud = depth_to_points(frame.depth, cam, frame.T_world_cam)
+    surface = frame.surface
+    assert np.allclose(vectorised()[surface], cloud[surface], rtol=0, atol=1e-9), "the baseline computes the same"
     per_pixel = median_time(loop, repeat=3)
     whole_loop = per_pixel * cam.width * cam.height / LOOP_PIXELS
-    cloud = depth_to_points(frame.depth, cam, frame.T_world_cam)
     gap = np.linalg.norm(np.array(loop()) - cloud[v, u], axis=-1).max()
     return [
-        Row("camera", f"whole-frame deprojection, {cam.width}x{cam.height} (depth_to_points)", "timing", fast * 1e3,
-            "ms", baseline="per-pixel loop over the seed's matrices", ratio=fast / whole_loop,
-            note=f"loop timed on {LOOP_PIXELS} pixels and scaled to the frame ({whole_loop:.1f} s); "
-                 f"same points to {gap:.0e} m (PyBullet's camera pose against fk's)"),
+        timing_row("camera", f"whole-frame deprojection, {cam.width}x{cam.height} (depth_to_points)",
+                   lambda: depth_to_points(frame.depth, cam, frame.T_world_cam),
+                   "the seed's K and pose, vectorised numpy (inv(K) once, one product)", vectorised,
+                   unit_scale=1e3, unit="ms", repeat=7,
+                   note=f"depth_to_points also checks the depth and marks what has no surface; a per-pixel Python loop "
+                        f"over the seed's matrices takes {whole_loop:.1f} s (timed on {LOOP_PIXELS} pixels, scaled; "
+                        f"same points to {gap:.0e} m, PyBullet's camera pose against fk's)"),
     ]
 
 
@@ -93,44 +107,47 @@ def caster_rows(sim, frame):
 
 
 def ik_rows(sim):
+    """rcm_edu.ik and PyBullet's numeric IK, one point per call, both seeded near the answer; PyBullet at its
+    defaults and at its best settings. PyBullet has no batch IK, so there is no batch row against it."""
     rng = np.random.default_rng(1)
     n = 200
     limits = P.limits
     q_true = rng.uniform(limits[:, 0], limits[:, 1], size=(n, 3))
     targets = tip_position(q_true, P)
-    home = np.array(P.home)
     nearby = np.clip(q_true + rng.normal(0, [0.05, 0.05, 0.01], size=(n, 3)), limits[:, 0], limits[:, 1])
+    points, seeds = targets.tolist(), nearby.tolist()
+    home = [list(P.home)] * n
+    best = {"maxNumIterations": 1000, "residualThreshold": 1e-12}
 
-    def pybullet_ik(i, start):
-        sim.reset(start)
-        return pybullet.calculateInverseKinematics(
-            sim.robot_id, sim.tip_link, targets[i], currentPositions=list(start), maxNumIterations=1000,
-            residualThreshold=1e-12, physicsClientId=sim.client,
-        )
+    def pybullet_all(starts, **settings):
+        return [pybullet.calculateInverseKinematics(sim.robot_id, sim.tip_link, points[i], currentPositions=starts[i],
+                                                    physicsClientId=sim.client, **settings) for i in range(n)]
 
-    def solve_all(starts):
-        t0 = time.perf_counter()
-        q = np.array([pybullet_ik(i, starts[i]) for i in range(n)])
-        return q, (time.perf_counter() - t0) / n
+    def ours():
+        return [ik(points[i], P, q_ref=seeds[i]) for i in range(n)]
 
-    q_home, t_home = solve_all(np.broadcast_to(home, (n, 3)))
-    q_near, t_near = solve_all(nearby)
     sim.reset(P.home)
-    batch = median_time(lambda: ik(targets, P, q_ref=nearby), repeat=7)
-    settings = "maxNumIterations=1000, residualThreshold=1e-12, currentPositions, no null space"
+    per_point = {"unit_scale": 1e6 / n, "unit": "µs", "repeat": 7}
+    solved = {"ours": ours(), "defaults": pybullet_all(seeds), "best": pybullet_all(seeds, **best),
+              "best, home": pybullet_all(home, **best)}
+    errors = {name: np.linalg.norm(tip_position(np.array(q), P) - targets, axis=-1) for name, q in solved.items()}
+    best_text = "maxNumIterations=1000, residualThreshold=1e-12"
     return [
-        Row("camera", f"ik, batch of {n} (per point)", "timing", batch / n * 1e6, "µs",
-            baseline="pybullet calculateInverseKinematics, seeded near", ratio=(batch / n) / t_near,
-            note=f"PyBullet {t_near * 1e6:.0f} µs per point seeded near, {t_home * 1e6:.0f} µs from home; {settings}"),
-        accuracy_row("camera", "tip error of rcm_edu.ik", np.linalg.norm(tip_position(ik(targets, P), P) - targets,
-                                                                      axis=-1),
-                     unit_scale=1e9, unit="nm", note=f"{n} random reachable targets; ground truth: fk of sampled q"),
-        accuracy_row("camera", "tip error of calculateInverseKinematics, seeded near the answer",
-                     np.linalg.norm(tip_position(q_near, P) - targets, axis=-1), unit_scale=1e3, unit="mm",
+        timing_row("camera", "ik, one point per call, q_ref near the answer", ours,
+                   "pybullet calculateInverseKinematics at its defaults, one point per call, seeded near",
+                   lambda: pybullet_all(seeds), note="its defaults: 20 iterations, residual 1e-4", **per_point),
+        timing_row("camera", "ik, one point per call, q_ref near the answer (against PyBullet's best)", ours,
+                   "pybullet calculateInverseKinematics at its best settings, one point per call, seeded near",
+                   lambda: pybullet_all(seeds, **best), note=best_text, **per_point),
+        accuracy_row("camera", "tip error of rcm_edu.ik", errors["ours"], unit_scale=1e9, unit="nm",
+                     note=f"{n} random reachable targets; ground truth: fk of the sampled q"),
+        accuracy_row("camera", "tip error of calculateInverseKinematics at its defaults, seeded near",
+                     errors["defaults"], unit_scale=1e3, unit="mm",
                      note="seed: the true q + N(0, (0.05 rad, 0.05 rad, 0.01 m))"),
-        accuracy_row("camera", "tip error of calculateInverseKinematics, seeded at home",
-                     np.linalg.norm(tip_position(q_home, P) - targets, axis=-1), unit_scale=1e3, unit="mm",
-                     note="targets across the workspace"),
+        accuracy_row("camera", "tip error of calculateInverseKinematics at its best settings, seeded near",
+                     errors["best"], unit_scale=1e3, unit="mm", note=best_text),
+        accuracy_row("camera", "tip error of calculateInverseKinematics at its best settings, seeded at home",
+                     errors["best, home"], unit_scale=1e3, unit="mm", note="targets across the workspace"),
     ]
 
 
