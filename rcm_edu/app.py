@@ -74,8 +74,13 @@ if TYPE_CHECKING:
 
 __all__ = ["AIM_HINT", "LIVE_PERIOD", "SPEEDS", "VIEWS", "ClickApp", "ClickView", "status_html"]
 
-#: How often the camera image is re-rendered while the needle moves, s of wall time (at most).
-LIVE_PERIOD = 0.15
+#: While the needle moves the camera image is a live preview of this size (px, width; the height keeps the
+#: camera's aspect ratio), rendered after a physics chunk once :data:`LIVE_PERIOD` s of wall time have passed
+#: since the last preview began; at rest the full-size frame, the one clicks are read from, is rendered once.
+LIVE_WIDTH = 320
+#: The shortest wall time between the starts of two live previews, s (at most 50 frames/s; the chunks of
+#: :data:`rcm_edu.pipeline.CHUNK_STEPS` allow 40 at 1x).
+LIVE_PERIOD = 0.02
 #: The playback speeds offered: simulated seconds per wall second (inf: as fast as the machine goes).
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "fastest": math.inf}
 VIEWS = ("RGB", "depth", "segmentation")
@@ -104,8 +109,8 @@ class ClickApp:
         Playback speed, simulated seconds per wall second (``math.inf``: as fast as possible).
         It paces the display only: the physics and so the result of a click do not depend on it.
     live : bool
-        Re-render the camera (every :data:`LIVE_PERIOD` s of wall time at most) and update the
-        3-D view while the needle moves. The final frame is rendered either way.
+        Show a live preview of the camera (:data:`LIVE_WIDTH` px wide, at most every :data:`LIVE_PERIOD` s of
+        wall time) and update the 3-D view while the needle moves. The final frame is rendered either way.
     ik : callable
         The inverse kinematics clicks are planned with (:func:`rcm_edu.pipeline.plan_click`),
         default :func:`rcm_edu.ik`: a student's IK with the same signature drives the app.
@@ -375,7 +380,7 @@ class ClickView:
         self.session.on_idle, self.session.on_result = lambda: self.enable(True), self.on_result
         self.home_view, self.marker = False, None
         self._last: ClickResult | None = None  # the result the status shows
-        self._last_live: float | None = None  # the runner's clock at the last live render of a motion
+        self._next_live = -math.inf  # the runner's clock before which no live preview starts
         # No margin: a 100 % wide image with ipywidgets' 2 px margins overflows its pane, which the browser then
         # scrolls by 2 px when the image is clicked or brought into view (and the "view" label loses its "v").
         self.image = widgets.Image(format="jpeg", layout=widgets.Layout(width="100%", height="auto", margin="0"))
@@ -479,22 +484,37 @@ class ClickView:
         self.show_status(ClickResult(False, f"{self.session.state} ...", **known))
         self.enable(False)
         self.set_home_view(False)  # the frames shown while moving are live ones
-        self._last_live = None
+        self._next_live = -math.inf
 
     def on_chunk(self, clock) -> None:
-        """Between physics chunks: the 3-D view follows the needle, the camera every :data:`LIVE_PERIOD` s of
-        ``clock`` (the runner's wall clock) counted from the end of the last render, so that a render slower
-        than the period (1280x720 on a busy machine) still leaves the physics that long between two."""
+        """Between physics chunks: the 3-D view follows the needle, and the camera shows a live preview once
+        ``clock()`` (the runner's wall clock, s) has reached :data:`LIVE_PERIOD` after the start of the last one.
+
+        A preview that took longer than the period (a busy machine) waits half as long again after its end, so
+        the physics keeps at least a third of the wall time: frames are dropped, the motion is not slowed. The preview
+        is not the session's frame: clicks are refused while the needle moves, and the full-size frame is
+        rendered at rest (``on_finish``).
+        """
         if not self.app.live:
             return
         if self.app.viewer is not None:
             self.app.viewer.show(self.session.sim.q)
-        if self._last_live is None:
-            self._last_live = clock()
-        elif clock() - self._last_live >= LIVE_PERIOD:
-            self.show(self.session.sim.render(), home_view=False)
-            self.show_status()
-            self._last_live = clock()
+        start = clock()
+        if start < self._next_live:
+            return
+        self.image.value = jpeg(_picture(self.session.sim.render(self.preview_camera()), self.mode.value,
+                                         self.session.sim, self.marker))
+        took = clock() - start
+        self._next_live = start + max(LIVE_PERIOD, 1.5 * took)
+
+    def preview_camera(self) -> PinholeCamera:
+        """The live preview's camera: the sim's, scaled to :data:`LIVE_WIDTH` px wide (never enlarged)."""
+        cam = self.session.sim.camera
+        if cam.width <= LIVE_WIDTH:
+            return cam
+        scale = LIVE_WIDTH / cam.width
+        return PinholeCamera(LIVE_WIDTH, max(1, round(cam.height * scale)), cam.fx * scale, cam.fy * scale,
+                             (cam.cx + 0.5) * scale - 0.5, (cam.cy + 0.5) * scale - 0.5, cam.near, cam.far)
 
     def on_result(self, result: ClickResult) -> None:
         """A result recorded: the status shows it (refused during a motion: only its message)."""

@@ -45,10 +45,13 @@ CLICK_TOLERANCE = 1e-3
 APPROACH_DEPTH = 0.08
 #: Hold at the end of the retract and re-aim legs, and of the final insertion, s (simulated).
 LEG_HOLD, FINAL_HOLD = 0.05, 0.3
-#: Physics steps between two yields of a motion (50 ms of simulated time at 1 kHz).
-CHUNK_STEPS = 50
-#: How far before the clicked point the insertion line must be free of objects, m (rayTest is
-#: approximate to about a millimetre on small shapes).
+#: Physics steps between two yields of a motion (25 ms of simulated time at 1 kHz): at 1x the UI can show up to
+#: 40 live frames a second, one after each chunk.
+CHUNK_STEPS = 25
+#: How far before the clicked point the insertion line must be free of objects, m. The cast is exact
+#: (:func:`rcm_edu.scene.cast_rays`); the margin is the renderer's: a sub-pixel click takes the depth of the
+#: nearest pixel, and the rendered sphere is a polyhedron inside the true one, so the clicked point can lie
+#: millimetres inside the true surface (up to ~8 mm on a sphere at 320x180, notebook 03).
 LINE_MARGIN = 3e-3
 #: How many results :attr:`ClickSession.results` keeps (the newest; 0.2 to 0.3 MB each, mostly joint logs:
 #: 15 MB at most).

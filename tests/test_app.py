@@ -19,7 +19,7 @@ from oracles import exact_points, ray_hits
 from PIL import Image
 
 from rcm_edu import CameraSpec, RCMParams, RCMSim, camera_pose, fk, ik, tip_position
-from rcm_edu.app import LIVE_PERIOD, ClickApp
+from rcm_edu.app import LIVE_PERIOD, LIVE_WIDTH, ClickApp
 from rcm_edu.pipeline import APPROACH_DEPTH, CHUNK_STEPS, approach_waypoints, centre_pixel, css_to_pixel
 from rcm_edu.scene import Box, Scene, default_scene
 from rcm_edu.sim import CONTROL_TIME_STEP
@@ -306,8 +306,8 @@ class VirtualClockLoop(asyncio.SelectorEventLoop):
 
 def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_and_the_view_follows_the_needle():
     """On a virtual clock: the motion's task waits for the loop's clock between chunks (the wall time it took is
-    its simulated time, within one chunk), other coroutines run all along, and the camera is re-rendered at
-    most every LIVE_PERIOD s while the needle moves."""
+    its simulated time, within one chunk), other coroutines run all along, and a live preview LIVE_WIDTH px
+    wide is rendered after every chunk but at most every LIVE_PERIOD s while the needle moves."""
     loop = VirtualClockLoop()
     with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True) as app:
         sim = app.sim
@@ -316,7 +316,7 @@ def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_
 
         def counting_render(*args, **kwargs):
             frame = render(*args, **kwargs)
-            renders.append((loop.time(), frame.q))
+            renders.append((loop.time(), frame.q, frame.camera.width))
             return frame
 
         sim.render = counting_render
@@ -353,15 +353,20 @@ def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_
         assert simulated - CHUNK_STEPS * CONTROL_TIME_STEP - 1e-9 <= end - start <= simulated + 1e-9
         during = [t for t in ticks if start <= t <= end]
         assert len(during) >= int((end - start) / 0.01) - 1  # the loop ran the ticker all along
-        moving = [(t, q) for t, q in renders if start < t < end]
-        times = np.array([t for t, _ in moving])
-        assert len(moving) >= int(simulated / LIVE_PERIOD) - 2 and (np.diff(times) >= LIVE_PERIOD - 1e-9).all()
-        assert np.ptp(np.array([q for _, q in moving]), axis=0).max() > 0.05  # the eye-in-hand view moved
+        moving = [(t, q, width) for t, q, width in renders if start < t < end]
+        times = np.array([t for t, _, _ in moving])
+        chunk_time = CHUNK_STEPS * CONTROL_TIME_STEP  # > LIVE_PERIOD: one preview per chunk on this virtual clock
+        assert len(moving) >= int(simulated / max(LIVE_PERIOD, chunk_time)) - 2
+        assert (np.diff(times) >= LIVE_PERIOD - 1e-9).all()
+        assert {width for _, _, width in moving} == {LIVE_WIDTH}  # previews; the final frame is full size
+        assert renders[-1][2] == SMALL.width
+        assert np.ptp(np.array([q for _, q, _ in moving]), axis=0).max() > 0.05  # the eye-in-hand view moved
 
 
 def test_a_render_slower_than_the_live_period_still_leaves_the_physics_that_long_between_two_renders():
-    """Each render takes 0.5 s of the virtual clock (1280x720 on a busy machine): the next one waits LIVE_PERIOD
-    after its end, so renders are at least 0.5 s + LIVE_PERIOD apart, not one per physics chunk."""
+    """Each render takes 0.5 s of the virtual clock (a busy machine): the next preview waits half as long again
+    after its end, so previews start at least 0.75 s apart and the physics keeps a third of the wall time, not one
+    preview per chunk."""
     loop = VirtualClockLoop()
     with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True) as app:
         render = app.sim.render
@@ -383,7 +388,7 @@ def test_a_render_slower_than_the_live_period_still_leaves_the_physics_that_long
         chunks = sum(math.ceil(len(m.response.t) / CHUNK_STEPS) for m in result.moves)
         moving = starts[:-1]  # the last is the final view
         assert 2 <= len(moving) < chunks / 3
-        assert (np.diff(moving) >= 0.5 + LIVE_PERIOD - 1e-9).all()
+        assert (np.diff(moving) >= 1.5 * 0.5 - 1e-9).all()
 
 
 def test_closing_the_app_during_a_motion_stops_it_cleanly_and_closes_its_widgets_and_teleop():
@@ -561,3 +566,19 @@ def test_an_event_that_is_not_a_click_is_refused_as_a_result_and_not_counted(sma
     result = small_app.handle_event({"type": "mousemove", "clientX": 3.0})
     assert not result.ok and "is not a click" in result.message
     assert small_app.clicks == 0 and len(small_app.results) == 0
+
+
+def test_the_live_preview_sees_what_the_full_frame_sees_at_a_quarter_of_the_pixels():
+    """The preview camera is the sim's scaled about pixel corners: a world point projects to the same place in
+    both images (``(u + 0.5) s - 0.5``), and a rendered preview shows the same body there."""
+    with ClickApp(viewer=False, camera=CameraSpec(1280, 720), live=True) as app:
+        full, small = app.sim.camera, app.view.preview_camera()
+        assert (small.width, small.height) == (LIVE_WIDTH, 180)
+        p_cam = np.array([[0.03, -0.02, 0.3], [-0.1, 0.05, 0.5]])
+        s = LIVE_WIDTH / full.width
+        np.testing.assert_allclose(small.camera_to_pixel(p_cam), (full.camera_to_pixel(p_cam) + 0.5) * s - 0.5,
+                                   atol=1e-12)
+        preview = app.sim.render(small)
+        u, v = centre_pixel(app.frame, app.sim.target_ids[0])
+        us, vs = np.rint((np.array([u, v]) + 0.5) * s - 0.5).astype(int)
+        assert preview.seg[vs, us] == app.frame.seg[int(round(v)), int(round(u))]
