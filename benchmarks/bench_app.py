@@ -1,15 +1,18 @@
-"""Click app benchmarks: click-to-command latency, the camera refresh rate in the app against
-bare rendering, and click-to-tip accuracy over 200 random object pixels against the exact surface."""
+"""Click app benchmarks: click-to-command latency, the camera refresh rate in the app against bare rendering, the
+live view during a click at 1x as the student sees it, and click-to-tip accuracy over 200 random object pixels
+against the exact surface."""
 
 import asyncio
 import math
 import time
 
 import numpy as np
+import pybullet
 
 from rcm_edu import CameraSpec, PinholeCamera, RCMParams, ik
-from rcm_edu.app import ClickApp
-from rcm_edu.pipeline import approach_waypoints
+from rcm_edu.app import LIVE_WIDTH, ClickApp
+from rcm_edu.frustum import projection_matrix, view_matrix
+from rcm_edu.pipeline import approach_waypoints, centre_pixel
 from rcm_edu.scene import Box, Sphere
 from tests.oracles import exact_points, well_conditioned
 
@@ -66,6 +69,67 @@ def refresh_rows():
     return out
 
 
+def _click_event(frame, u, v, width=725.0):
+    height = width * frame.camera.height / frame.camera.width
+    return {"type": "click", "clientX": (u + 0.5) * width / frame.camera.width,
+            "clientY": (v + 0.5) * height / frame.camera.height, "boundingRectLeft": 0.0, "boundingRectTop": 0.0,
+            "boundingRectWidth": width, "boundingRectHeight": height}
+
+
+def live_rows():
+    """Clicks at 1x with the live view on and the 3-D view live (a script has no widget frontend: the meshcat
+    server transport): the preview frames that reached the image widget during each motion, the motion's pace,
+    and the end of the motion to the full-resolution frame on screen, against bare renders timed in the same run."""
+    with ClickApp(camera=CameraSpec(1280, 720), speed=1.0, live=True) as app:
+        sim, shown = app.sim, []
+        app.view.image.observe(lambda change: shown.append(time.perf_counter()), names="value")
+        rates, paces, finals = [], [], []
+        for body in sim.target_ids[:4]:
+            app.home()
+            frame = app.frame
+            event = _click_event(frame, *centre_pixel(frame, body))
+
+            async def one(event=event):
+                start = time.perf_counter()
+                result = await app.handle_event(event)
+                return result, start
+
+            shown.clear()
+            result, start = asyncio.run(one())
+            if not result.ok:
+                continue
+            final = result.timings["final view"]
+            moving = [t for t in shown[:-1] if t > start]  # the last frame shown is the full-resolution one
+            wall = shown[-1] - final - start  # from the click to the end of the motion
+            rates.append(len(moving) / wall)
+            paces.append(result.timings["simulated"] / wall)
+            finals.append(final)
+        preview = app.view.preview_camera()
+        view = view_matrix(sim.camera_pose())
+
+        def bare(cam):
+            return lambda: pybullet.getCameraImage(cam.width, cam.height, view, projection_matrix(cam),
+                                                   renderer=pybullet.ER_TINY_RENDERER, physicsClientId=sim.client)
+
+        t_preview, t_full = median_time(bare(preview), repeat=7), median_time(bare(sim.camera), repeat=5)
+    rate, final = float(np.median(rates)), float(np.median(finals))
+    clicks = f"{len(rates)} clicks on targets from home"
+    return [
+        Row("app", f"live frames reaching the image widget during a click at 1x ({LIVE_WIDTH}x{preview.height} "
+            "preview, 1280x720 camera, 3-D view live)", "rate", rate, "frames/s",
+            baseline=f"bare getCameraImage at {preview.width}x{preview.height}", ratio=rate * t_preview,
+            p5=float(np.percentile(rates, 5)), p95=float(np.percentile(rates, 95)),
+            note=f"goal >= 30 frames/s; {clicks}; ratio = live rate / bare render rate"),
+        Row("app", "pace of the motion during a click at 1x with the live view", "rate", float(np.median(paces)),
+            "sim s / wall s", baseline="real time", ratio=float(np.median(paces)),
+            p5=float(np.percentile(paces, 5)), p95=float(np.percentile(paces, 95)), note=f"goal >= 0.95; {clicks}"),
+        Row("app", "end of the motion to the 1280x720 frame on screen (render, JPEG, widget)", "timing",
+            final * 1e3, "ms", baseline="bare getCameraImage at 1280x720", ratio=final / t_full,
+            p5=float(np.percentile(finals, 5)) * 1e3, p95=float(np.percentile(finals, 95)) * 1e3,
+            note="goal: ratio <= 1.3"),
+    ]
+
+
 def accuracy_rows(app):
     """Clicks on random well-conditioned object pixels, from home every 4th click and from wherever the
     needle is otherwise; the tip (PyBullet) against the exact ray-box or ray-sphere hit."""
@@ -108,7 +172,7 @@ def accuracy_rows(app):
 
 def rows():
     start = time.perf_counter()
-    out = refresh_rows()
+    out = refresh_rows() + live_rows()
     with ClickApp(viewer=False, camera=PinholeCamera.from_spec(CameraSpec()), speed=math.inf, live=False) as app:
         out += latency_rows(app)
         out += accuracy_rows(app)
