@@ -34,20 +34,17 @@ GENERATED = {"_generated.py"}
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
 #: Classes longer than MAX_CLASS_LINES on main at 0e456d6, with their length then (lines): each may shrink, not grow.
 LONG_CLASSES = {
-    "app.py:ClickApp": 663,  # branch pipeline: the click pipeline leaves the widget shell
     "viz.py:Viewer": 358,  # branch viewer (transport, scene tree)
 }
 
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
 #: Repeated blocks on main at 0e456d6 ("file ~ file: first line" -> lines in the block): each may shrink, not grow.
-REPEATED_BLOCKS = {
-    "app.py ~ app.py: self._begin()": 8,  # ClickApp's two motion drivers (branch pipeline: one driver)
-}
+REPEATED_BLOCKS: dict[str, int] = {}
 
 #: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (CONTRIBUTING.md). A package
 #: named here (rcm_edu/NAME/) brings all its modules.
 FLOOR = ("errors", "validation", "params", "_generated", "symbolic", "kinematics", "camera", "frame", "frustum",
-         "scene", "linkage", "robot", "control")
+         "scene", "linkage", "robot", "control", "query")
 #: The third-party packages the floor may import: pyproject's ``[project] dependencies``.
 FLOOR_DEPENDENCIES = {"numpy", "sympy"}
 #: What importing the floor must not load (the simulator, the viewer, the widgets and the other extras).
@@ -274,6 +271,30 @@ def test_contributing_names_every_module_in_one_layer_and_the_floor_as_guarded()
     assert sorted(listed) == sorted(set(listed)), "a module stands in two layers"
     assert set(listed) == modules - {"__init__"}, "CONTRIBUTING.md's layer table does not match rcm_edu/"
     assert table["floor"] == set(FLOOR)
+
+
+def readme_layout_modules(text: str) -> set[str]:
+    """The modules of rcm_edu the README's layout table names: ``rcm_edu/x.py`` and, after it in the same cell,
+    bare ``y.py``; ``rcm_edu/pkg/`` names a package.
+
+    >>> sorted(readme_layout_modules("## Layout\\n| `rcm_edu/a.py`, `b.py` | x |\\n| `rcm_edu/c/` | y |\\n## License"))
+    ['a', 'b', 'c']
+    """
+    table = text[text.index("## Layout"):text.index("## License")]
+    names = set()
+    for row in table.splitlines():
+        cell = row.split("|")[1] if row.startswith("|") else ""
+        if "rcm_edu/" not in cell:
+            continue
+        names.update(re.findall(r"`(?:rcm_edu/)?(\w+)\.py`", cell))
+        names.update(re.findall(r"`rcm_edu/(\w+)/`", cell))
+    return names
+
+
+def test_the_readme_layout_table_names_every_module():
+    modules = {module_name(path).split(".")[0] for path in package_sources()} - {"", "__init__"}
+    named = readme_layout_modules((PACKAGE.parent / "README.md").read_text())
+    assert named == modules, f"README's layout: missing {sorted(modules - named)}, extra {sorted(named - modules)}"
 
 
 # --- each guard can fail ---------------------------------------------------------------------------------------
