@@ -48,9 +48,10 @@ class SimResponse(control.Response):
     and PyBullet's own tip link sampled to check it.
 
     ``tip`` (n, 3) is ``rcm_edu.tip_position(q)`` of each logged pose (the symbolic model's forward kinematics),
-    computed after the motion: reading PyBullet's tip link at every step would cost as much again as the
-    controller's model. PyBullet's tip link is read where the log is sampled, the independent check that the
-    joints PyBullet reports and the model's kinematics agree (to about 0.1 micrometre: PyBullet's rounding).
+    computed after the motion: reading PyBullet's tip link at every step would cost more than the controllers'
+    inverse dynamics. PyBullet's tip link is read where the log is sampled, the independent check that the
+    joints PyBullet reports and the model's kinematics agree (within 1e-8 m on the benchmark's moves: PyBullet's
+    rounding; ``notebooks/05_control.ipynb`` checks 1e-7 m).
 
     Attributes
     ----------
@@ -78,7 +79,7 @@ class SimResponse(control.Response):
 
 
 def run_steps(sim: RCMSim, trajectory, controller, hold: float = 0.3, time_step: float = CONTROL_TIME_STEP,
-              effort_limits=None, chunk: int = 50, where: str = "RCMSim.run_steps"):
+              effort_limits=None, chunk: int = 50, where: str = "motion.run_steps"):
     """Follow ``trajectory`` from the current state under ``controller`` for its duration plus ``hold`` (s).
 
     ``controller`` is any :class:`~rcm_edu.control.Controller`: its ``reset()`` runs once, then its
@@ -221,7 +222,7 @@ def default_controller() -> control.ComputedTorque:
 
 
 def acceleration_limits(model, samples: int = 256, share: float = 0.5,
-                        where: str = "acceleration_limits") -> np.ndarray:
+                        where: str = "motion.acceleration_limits") -> np.ndarray:
     """Joint accelerations (rad/s^2, rad/s^2, m/s^2) that use ``share`` of each actuator's effort.
 
     ``share * (effort limit - largest gravity load) / largest effective inertia``, both taken
@@ -245,7 +246,7 @@ def acceleration_limits(model, samples: int = 256, share: float = 0.5,
 
 
 def move_tip_steps(sim: RCMSim, p, controller=None, duration: float | None = None, path: str = "joint",
-                   hold: float = 0.3, chunk: int = 50, where: str = "RCMSim.move_tip_steps"):
+                   hold: float = 0.3, chunk: int = 50, where: str = "motion.move_tip_steps"):
     """Move the tip to ``p`` (world, m) under physics and return what happened.
 
     Plans ``ik(p, q_ref=q)`` from the current pose ``q``, then a quintic trajectory: in joint
@@ -307,7 +308,7 @@ def _move_result(sim: RCMSim, target, response, how: str) -> control.MoveResult:
 
 
 def move_joints_steps(sim: RCMSim, waypoints, controller=None, duration=None, hold=0.3, chunk: int = 50,
-                      where: str = "RCMSim.move_joints_steps"):
+                      where: str = "motion.move_joints_steps"):
     """Move the joints through ``waypoints`` (k, 3) under physics, one quintic leg to each, in order.
 
     The waypoints are joint values ``(theta1, theta2, d)`` (rad, rad, m), run as they are: no
