@@ -55,7 +55,8 @@ def spec_rows(sim, payload=0.0):
             accuracy_row(group, "overshoot along the move (spec <= 2 %)", [ch.overshoot for ch in cs],
                          unit_scale=100.0, unit="%"),
             accuracy_row(group, "final tip error against the target", [ch.tip_error for ch in cs],
-                         note="ground truth: the target; tip from PyBullet's tip link"),
+                         note="ground truth: the target; tip: fk of PyBullet's joints (its tip link within 1e-8 m "
+                              "at the sampled steps)"),
             accuracy_row(group, "peak effort / actuator limit", [ch.peak_effort_ratio for ch in cs],
                          unit_scale=1.0, unit="ratio"),
         ]

@@ -27,8 +27,6 @@ from .robot import JOINT_NAMES, LINK_NAMES, urdf
 from .scene import Box, Scene, Sphere, cast_rays, default_scene
 from .validation import as_vectors, default, flag, instance, integer, real
 
-#: ``from rcm_edu.sim import _run_to_end`` (tests/test_pipeline.py) works until the merge moves it to motion.run_to_end
-_run_to_end = run_to_end
 #: Gravity in the world frame, m/s^2.
 GRAVITY = (0.0, 0.0, -9.81)
 #: Collision filter groups (bits): the table and targets, and the robot's links.

@@ -398,8 +398,8 @@ def test_the_logged_motion_keeps_the_needle_through_the_remote_centre(sim):
     q0, p1 = spec_moves(1, seed=11)[0]
     sim.reset(q0)
     r = sim.move_tip_to(p1, path="line").response
-    # PyBullet's tip link (logged) against fk of the logged joints
-    np.testing.assert_allclose(r.tip, tip_position(r.q, P), atol=1e-7)
+    # PyBullet's tip link, sampled where the motion yields, against fk of the logged joints there
+    np.testing.assert_allclose(r.tip_measured, tip_position(r.q[r.tip_steps], P), atol=1e-7)
     assert axis_distance_to_remote_centre(fk(r.q, P), P).max() < 1e-9
     # along a straight-line plan the tip stays near the line (tracking error only)
     p0 = r.tip[0]

@@ -18,6 +18,7 @@ from oracles import exact_points
 import rcm_edu
 from rcm_edu import CameraSpec, RCMParams, RCMSim, tip_position
 from rcm_edu.errors import InputError, UnreachableError
+from rcm_edu.motion import run_to_end
 from rcm_edu.pipeline import (
     CLICK_TOLERANCE,
     LEG_NAMES,
@@ -27,7 +28,7 @@ from rcm_edu.pipeline import (
     centre_pixel,
     plan_click,
 )
-from rcm_edu.sim import LIMIT_TOLERANCE, _run_to_end
+from rcm_edu.sim import LIMIT_TOLERANCE
 
 P = RCMParams()
 SMALL = CameraSpec(640, 360)
@@ -139,7 +140,7 @@ def test_joint_waypoints_keep_theta1_at_the_vertical_where_a_tip_round_trip_lose
     start, target = np.array([0.3, -1.0, 0.2]), np.array([1.1, -math.pi / 2, 0.2])
     with RCMSim(camera=CameraSpec(160, 90)) as sim:
         sim.reset(start)
-        moves = _run_to_end(sim.move_joints_steps(target))
+        moves = run_to_end(sim.move_joints_steps(target))
         assert moves[0].ok, moves[0].message
         assert sim.q[0] == pytest.approx(1.1, abs=1e-3) and sim.q[1] == pytest.approx(-math.pi / 2, abs=1e-4)
         tip = sim.tip_position()
@@ -225,7 +226,7 @@ def test_a_plan_made_before_the_robot_moved_is_refused(sim):
     session.frame = frame
     plan = session.plan(*centre_pixel(frame, sim.target_ids[0]))
     sim.reset([0.2, -1.0, 0.2])
-    result = _run_to_end(session.click_steps(plan))
+    result = run_to_end(session.click_steps(plan))
     assert not result.ok and "moved since the click was planned" in result.message
     np.testing.assert_allclose(sim.q, [0.2, -1.0, 0.2], atol=1e-12)
 
@@ -269,7 +270,7 @@ def test_move_joints_steps_runs_any_controller_and_resets_it_at_each_leg():
 
         counting = Counting()
         waypoints = np.array([[0.1, -1.0, 0.2], [0.1, -1.0, 0.15]])
-        moves = _run_to_end(sim.move_joints_steps(waypoints, counting, hold=0.1))
+        moves = run_to_end(sim.move_joints_steps(waypoints, counting, hold=0.1))
         assert [m.ok for m in moves] == [True, True]
         assert counting.resets == 2
         assert counting.commands == sum(len(m.response.t) - 1 for m in moves)  # one command per physics step

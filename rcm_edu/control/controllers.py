@@ -347,8 +347,6 @@ class _JointFeedback:
     ki: np.ndarray = 0.0
     name: str = ""
     _integral: np.ndarray = field(init=False, repr=False)
-    # read by RCMSim._move and Teleop until they call check_controller (the lead removes it at merge)
-    mode = "torque"
 
     def __post_init__(self):
         for k in ("kp", "kd", "ki"):
@@ -439,8 +437,6 @@ class BuiltinPosition:
     position_gain: float = 0.1
     velocity_gain: float = 1.0
     name: str = "PyBullet POSITION_CONTROL"
-    # read by RCMSim._move and Teleop until they call check_controller (the lead removes it at merge)
-    mode = "position"
 
     def reset(self) -> None:
         """Nothing to forget: the servo's state is PyBullet's."""

@@ -169,7 +169,8 @@ class Response:
         Efforts applied over the step that follows (N m, N m, N), after saturation; the last row,
         which no step follows, repeats the row before.
     tip : ndarray (n, 3)
-        The tip in the world, m, from the simulator's tip link.
+        The tip in the world, m: forward kinematics of the logged joints (``RCMSim`` also samples PyBullet's
+        tip link as an independent check: :class:`rcm_edu.motion.SimResponse`).
     controller : str
         The controller's name.
     effort_limits : ndarray (3,)
