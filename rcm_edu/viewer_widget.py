@@ -15,6 +15,7 @@ view, and keeps it (``viewer_widget.js``).
 from __future__ import annotations
 
 import base64
+import contextlib
 import importlib.util
 import itertools
 import json
@@ -204,3 +205,58 @@ class ViewerWidget(anywidget.AnyWidget):
             self.send({"kind": "bundle"}, buffers=[BUNDLE.read_bytes()])
         elif kind == "ready" and isinstance(content.get("client"), str):
             self.send({"kind": "scene", "to": content["client"], "seq": next(self._seq)}, buffers=self.tree.replay())
+
+
+class WidgetTransport:
+    """A viewer's transport in widget mode: a :class:`ViewerWidget`, and the window meshcat-python sends to.
+
+    Inside :meth:`batch`, commands are collected and go to the pages as one message at its end. A widget has
+    no port, URL or server (those are None) and no server to lose (:attr:`offline` is "").
+    """
+
+    port = port_note = url = pid = None
+    offline = ""
+
+    def __init__(self):
+        self.widget = ViewerWidget()
+        self.window = self
+        self._batch: list | None = None
+
+    def send(self, command) -> None:
+        """Take one of meshcat-python's commands (the window's side)."""
+        data = command.lower()
+        item = (data["type"], data["path"], umsgpack.packb(data))
+        if self._batch is not None:
+            self._batch.append(item)
+        else:
+            self.widget.send_commands([item])
+
+    @contextlib.contextmanager
+    def batch(self):
+        """A context in which the commands sent are collected and sent as one message at its end."""
+        if self._batch is not None:  # already inside one: it sends
+            yield
+            return
+        self._batch = []
+        try:
+            yield
+        finally:
+            batch, self._batch = self._batch, None
+            self.widget.send_commands(batch)
+
+    def get_scene(self) -> str:
+        """The scene as one HTML page (meshcat-python's ``static_html`` reads it from its window)."""
+        return self.widget.tree.static_html()
+
+    def static_by_default(self) -> bool:
+        """A widget is live wherever the notebook runs: a cell shows it, not a snapshot."""
+        return False
+
+    def live_cell(self, height: int) -> ViewerWidget:
+        """The widget, ``height`` px high."""
+        self.widget.height = height
+        return self.widget
+
+    def close(self) -> None:
+        """Close the widget (and so its views)."""
+        self.widget.close()

@@ -25,7 +25,7 @@ from browser import (
 from test_browser_viz import drawn, rgb255
 
 import rcm_edu
-from rcm_edu import viz
+from rcm_edu import viewer_drawing
 
 pytestmark = pytest.mark.slow  # a real browser and JupyterLab: `make test-slow`
 
@@ -61,7 +61,7 @@ def changed_share(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def marker_pixels(image: np.ndarray) -> int:
-    return count_near(image, rgb255(viz.MARKER_RGBA), tol=30)
+    return count_near(image, rgb255(viewer_drawing.MARKER_RGBA), tol=30)
 
 
 def kernel_listening_ports(pid: int) -> set[int]:

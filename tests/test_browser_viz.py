@@ -9,7 +9,7 @@ import pytest
 from browser import browser_page, count_near, require_chromium, screenshot, wait_for
 
 import rcm_edu
-from rcm_edu import viz
+from rcm_edu import viewer_drawing, viz
 from rcm_edu.scene import TABLE_COLOUR, default_scene
 
 pytestmark = pytest.mark.slow  # a real browser and server: `make test-slow`
@@ -24,7 +24,7 @@ def rgb255(rgba):
 def scene_colours(image: np.ndarray) -> dict[str, int]:
     """How many pixels show the table, the red remote centre and each target's colour."""
     counts = {"table": count_near(image, rgb255(TABLE_COLOUR), tol=25),
-              "remote centre": count_near(image, rgb255(viz.REMOTE_CENTRE_RGBA), tol=25)}
+              "remote centre": count_near(image, rgb255(viewer_drawing.REMOTE_CENTRE_RGBA), tol=25)}
     for t in default_scene().targets:
         counts[t.name] = count_near(image, rgb255(t.rgba), tol=25)
     return counts

@@ -36,7 +36,6 @@ GENERATED = {"_generated.py"}
 LONG_CLASSES = {
     "app.py:ClickApp": 663,  # branch pipeline: the click pipeline leaves the widget shell
     "sim.py:RCMSim": 499,  # branch pipeline (joint waypoints); control and camera have landed
-    "viz.py:Viewer": 358,  # branch viewer (transport, scene tree)
 }
 
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.

@@ -26,7 +26,17 @@ from browser import free_port
 from processes import meshcat_servers
 
 import rcm_edu
-from rcm_edu import InputError, JointLimitError, PinholeCamera, RCMParams, fk, tip_position, viz
+from rcm_edu import (
+    InputError,
+    JointLimitError,
+    PinholeCamera,
+    RCMParams,
+    fk,
+    tip_position,
+    viewer_drawing,
+    viewer_server,
+    viz,
+)
 from rcm_edu._meshcat_server import LoopbackBridge, ZMQWebSocketBridge
 from rcm_edu.scene import Sphere, default_scene
 
@@ -38,10 +48,10 @@ Q2 = np.array([-1.2, -0.5, 0.32])
 @pytest.fixture(autouse=True)
 def no_server_between_tests():
     """Every test starts and ends with no server in this process (each closes its viewers)."""
-    assert viz._server is None, "a previous test left a viewer open"
+    assert viewer_server._server is None, "a previous test left a viewer open"
     yield
-    leftover = viz._server
-    viz._stop_server()
+    leftover = viewer_server._server
+    viewer_server._stop_server()
     assert leftover is None, "the test left a viewer open"
 
 
@@ -214,7 +224,7 @@ def test_a_port_in_use_moves_the_server_up_and_says_so(caplog):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        with caplog.at_level("INFO", logger="rcm_edu.viz"), rcm_edu.Viewer(port=port) as viewer:
+        with caplog.at_level("INFO", logger="rcm_edu.viewer_server"), rcm_edu.Viewer(port=port) as viewer:
             used = int(viewer.url.rsplit(":", 1)[1].split("/")[0])
             assert used > port
             assert re.search(rf"ports? {port}\b.* on 127\.0\.0\.1 (is|are) in use", caplog.text)
@@ -240,10 +250,10 @@ def test_the_scene_tree_holds_every_part(viewer):
     root = viz.ROOT
     parts = ["base/motor_a", "base/mount", "yaw_link/hub", "yaw_link/arm/bar", "yaw_link/base_link/bar",
              "yaw_link/motor_b",
-             *(f"linkage/{name}/{'body' if name == 'holder' else 'bar'}" for name, *_ in viz._LINKS),
+             *(f"linkage/{name}/{'body' if name == 'holder' else 'bar'}" for name, *_ in viewer_drawing.LINKS),
              "needle/shaft", "needle/tip", "needle/tip_frame", "remote_centre", "world_frame",
              "camera/camera_frame", "camera/frustum", "table", "marker", "trail",
-             *(f"targets/{viz._path_name(t.name)}" for t in viewer.scene.targets)]
+             *(f"targets/{viewer_drawing.path_name(t.name)}" for t in viewer.scene.targets)]
     missing = [p for p in parts if "object" not in state.get(f"{root}/{p}", {})]
     assert missing == []
     for triad in ("world_frame", "needle/tip_frame", "camera/camera_frame"):
@@ -263,9 +273,9 @@ def test_remote_centre_table_and_targets_come_from_params_and_the_scene(viewer):
     np.testing.assert_allclose([box["width"], box["height"], box["depth"]], 2 * np.array(scene.table.half_extents))
     np.testing.assert_allclose(table["transform"], scene.table.pose)
     drawn = {p.rsplit("/", 1)[1] for p in state if p.startswith(f"{root}/targets/") and "object" in state[p]}
-    assert drawn == {viz._path_name(t.name) for t in scene.targets}
+    assert drawn == {viewer_drawing.path_name(t.name) for t in scene.targets}
     for t in scene.targets:
-        node = state[f"{root}/targets/{viz._path_name(t.name)}"]
+        node = state[f"{root}/targets/{viewer_drawing.path_name(t.name)}"]
         np.testing.assert_allclose(node["transform"][:3, 3], t.center)
         if isinstance(t, Sphere):
             assert geometry(node)["radius"] == pytest.approx(t.radius)
@@ -325,7 +335,7 @@ def test_set_targets_replaces_the_drawn_targets(viewer):
     viewer.set_targets(new)
     state = scene_state(viewer)
     drawn = {p.rsplit("/", 1)[1] for p in state if p.startswith(f"{viz.ROOT}/targets/") and "object" in state[p]}
-    assert drawn == {viz._path_name(t.name) for t in new}
+    assert drawn == {viewer_drawing.path_name(t.name) for t in new}
     with pytest.raises(InputError, match="Box or Sphere"):
         viewer.set_targets([(0.0, 0.0, 0.0)])
 
@@ -406,7 +416,7 @@ def test_the_view_mirrors_the_pybullet_world():
         root = viz.ROOT
         for body, shape in zip(sim.target_ids, sim.scene.targets, strict=True):
             position, orientation = pybullet.getBasePositionAndOrientation(body, physicsClientId=sim.client)
-            node = state[f"{root}/targets/{viz._path_name(shape.name)}"]
+            node = state[f"{root}/targets/{viewer_drawing.path_name(shape.name)}"]
             np.testing.assert_allclose(node["transform"][:3, 3], position, atol=1e-9)
             rotation = np.reshape(pybullet.getMatrixFromQuaternion(orientation), (3, 3))
             np.testing.assert_allclose(node["transform"][:3, :3], rotation, atol=1e-9)

@@ -87,13 +87,13 @@ def test_a_dead_server_is_said_once_and_the_viewer_carries_on(caplog):
     viewer = Viewer()
     try:
         kill_server(viewer)
-        with caplog.at_level(logging.WARNING, logger="rcm_edu.viz"):
+        with caplog.at_level(logging.WARNING, logger="rcm_edu.viewer_server"):
             viewer.show(Q1)
             viewer.mark_point([0.0, 0.0, 0.05])
             viewer.show([0.2, -0.9, 0.2])
             viewer.clear_trail()
         assert "exited" in viewer.offline and str(viewer.server_pid) in viewer.offline
-        warnings = [r for r in caplog.records if r.name == "rcm_edu.viz" and r.levelno == logging.WARNING]
+        warnings = [r for r in caplog.records if r.name == "rcm_edu.viewer_server" and r.levelno == logging.WARNING]
         assert len(warnings) == 1 and viewer.offline in warnings[0].getMessage()
         assert viewer.q.tolist() == pytest.approx([0.2, -0.9, 0.2])  # the state still follows
         assert "3-D view is off" in viewer.cell().data
@@ -115,14 +115,14 @@ def test_a_click_still_moves_the_robot_when_the_3d_view_has_died(caplog):
             kill_server(viewer)
             body = app.sim.target_ids[0]
             q_before = app.sim.q
-            with caplog.at_level(logging.WARNING, logger="rcm_edu.viz"):
+            with caplog.at_level(logging.WARNING, logger="rcm_edu.viewer_server"):
                 result = app.click(*centre_pixel(app.frame, body))
                 again = app.home()
             assert result.ok, result.message
             assert abs(result.q - q_before).max() > 1e-3  # the robot moved
             assert again.ok, again.message
             assert viewer.offline
-            assert sum(r.name == "rcm_edu.viz" and r.levelno == logging.WARNING for r in caplog.records) == 1
+            assert sum(r.name == "rcm_edu.viewer_server" and r.levelno == logging.WARNING for r in caplog.records) == 1
             assert 'data-field="view3d"' in app.status.value and "exited" in app.status.value
     finally:
         viewer.close()
@@ -130,15 +130,15 @@ def test_a_click_still_moves_the_robot_when_the_3d_view_has_died(caplog):
 
 @pytest.mark.timeout(120)
 def test_a_server_that_stops_answering_costs_one_timeout_then_the_view_is_off(monkeypatch, caplog):
-    monkeypatch.setattr(rcm_edu.viz, "REPLY_TIMEOUT_MS", 1000)
+    monkeypatch.setattr(rcm_edu.viewer_server, "REPLY_TIMEOUT_MS", 1000)
     viewer = Viewer()
     os.kill(viewer.server_pid, signal.SIGSTOP)
     try:
-        with caplog.at_level(logging.WARNING, logger="rcm_edu.viz"):
+        with caplog.at_level(logging.WARNING, logger="rcm_edu.viewer_server"):
             viewer.show(Q1)
             viewer.show([0.2, -0.9, 0.2])
         assert "did not answer within 1 s" in viewer.offline
-        assert sum(r.name == "rcm_edu.viz" for r in caplog.records) == 1
+        assert sum(r.name == "rcm_edu.viewer_server" for r in caplog.records) == 1
     finally:
         os.kill(viewer.server_pid, signal.SIGCONT)
         viewer.close()
