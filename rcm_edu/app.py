@@ -365,7 +365,8 @@ class ClickView:
 
     Attributes: ``image`` (the camera, its clicks go to :meth:`ClickApp.handle_event`), ``mode`` (RGB,
     depth or segmentation), ``home_view_toggle``, ``home_button``, ``targets_button``, ``speed_menu``,
-    ``resolution_menu``, ``status`` (the panel's HTML), ``view3d`` (the 3-D view, when the app has one),
+    ``resolution_menu``, ``status`` (the panel's HTML), ``view3d`` (the 3-D view when the app has one: a box
+    holding the viewer's widget, or in server mode an Output holding its page's iframe),
     ``home_view`` (the frame on screen is the home pose's), ``marker`` (the clicked point shown, world, m).
     """
 
@@ -409,8 +410,12 @@ class ClickView:
         panes = [left]
         self.view3d, self._view_off_shown = None, False
         if app.viewer is not None:
-            self.view3d = widgets.Output(layout=widgets.Layout(width="42%"))
-            self.view3d.append_display_data(app.viewer.cell(height=420))  # into the widget, not the cell
+            view = app.viewer.cell(height=420)
+            if app.viewer.widget is not None:  # widget mode: the viewer's own widget, on the page's connection
+                self.view3d = widgets.Box([view], layout=widgets.Layout(width="42%"))
+            else:  # server mode: an iframe of its page in an Output (into the widget, not the cell)
+                self.view3d = widgets.Output(layout=widgets.Layout(width="42%"))
+                self.view3d.append_display_data(view)
             panes.append(self.view3d)
         controls = widgets.HBox([self.home_button, self.targets_button, self.speed_menu, self.resolution_menu])
         title = widgets.HTML("<b>Click a target in the camera image: the needle tip goes there.</b>")

@@ -6,6 +6,7 @@ and a page reload shows the same scene (the kernel replays it). Under CI these t
 """
 
 import json
+from pathlib import Path
 
 import nbformat
 import numpy as np
@@ -183,3 +184,96 @@ def test_in_voila_the_widget_view_shows_what_was_drawn_before_the_page_loaded(tm
         canvas.wait_for(state="visible", timeout=120_000)
         wait_for(lambda: drawn(shot := screenshot(canvas)) and marker_pixels(shot) >= 3, timeout=120, interval=0.5,
                  message="the scene and the marker in Voilà")
+
+
+#: The click app's page at this camera size (small: the page renders faster on a loaded machine).
+APP_SIZE = (640, 360)
+#: JavaScript: the last command batch the app's 3-D view painted (-1 before its first paint).
+PAINTED_SEQ = "() => Number((document.querySelector('.rcm-edu-view3d') || {dataset: {}}).dataset.paintedSeq ?? -1)"
+#: JavaScript: record (page time in ms, painted seq) at every animation frame, into window.__rcm_samples.
+RECORD_PAINTS = """() => { window.__rcm_samples = [];
+  const tick = () => { const pane = document.querySelector('.rcm-edu-view3d');
+                       window.__rcm_samples.push([performance.now(), Number(pane.dataset.paintedSeq ?? -1)]);
+                       window.__rcm_tick = requestAnimationFrame(tick); };
+  tick(); }"""
+#: The first cell of the app notebook the test serves: the kernel's own ports before rcm_edu comes, to a file.
+RECORD_KERNEL = """import json, os, ipykernel, psutil
+_me = psutil.Process()
+_ports = sorted({c.laddr.port for c in _me.net_connections(kind="inet")
+                 if c.status == psutil.CONN_LISTEN or (c.status == psutil.CONN_NONE and not c.raddr)})
+with open("kernel.json", "w") as _f:
+    json.dump({"pid": os.getpid(), "connection_file": ipykernel.get_connection_file(), "before": _ports}, _f)"""
+
+
+def app_field(page, name: str) -> str:
+    return page.locator(f'[data-field="{name}"]').inner_text()
+
+
+@pytest.mark.timeout(600)
+def test_the_click_app_in_voila_draws_its_3d_view_over_the_widget_channel_and_it_follows_a_click(tmp_path):
+    """apps/click_app.ipynb under Voilà (its cells as they are, after one that notes the kernel's ports): the 3-D
+    view is WebGL on the page's own connection, it paints every physics chunk's show() and ends at the click's
+    pose, and the kernel listens on nothing new and starts no meshcat or ZMQ server."""
+    require_chromium()
+    from rcm_edu import CameraSpec, RCMSim
+    from rcm_edu.pipeline import centre_pixel
+
+    app_nb = nbformat.read(Path(__file__).parent.parent / "apps" / "click_app.ipynb", as_version=4)
+    app_nb.cells.insert(0, nbformat.v4.new_code_cell(RECORD_KERNEL))
+    nbformat.write(app_nb, tmp_path / "click_app.ipynb")
+    with RCMSim(camera=CameraSpec(*APP_SIZE), seed=0) as sim:  # the page's world, as the kernel builds it
+        aim = centre_pixel(sim.render(), sim.target_ids[0])
+    query = f"?resolution={APP_SIZE[0]}x{APP_SIZE[1]}"
+    with voila_server(tmp_path / "click_app.ipynb", tmp_path, query=query, cwd=tmp_path) as url, \
+            browser_page(VIEWPORT) as page:
+        page.goto(url, timeout=120_000)
+        canvas = page.locator(CANVAS).first
+        canvas.wait_for(state="visible", timeout=120_000)
+        canvas.scroll_into_view_if_needed()
+        home = wait_for(lambda: shot if drawn(shot := screenshot(canvas)) else None, timeout=120, interval=0.5,
+                        message="the app's 3-D view to draw the scene with WebGL")
+        assert page.evaluate("() => !!document.querySelector('.rcm-edu-view3d canvas').getContext('webgl2')"
+                             " || !!document.querySelector('.rcm-edu-view3d canvas').getContext('webgl')")
+        assert not page.locator(".rcm-edu-view3d iframe, iframe").count()  # no meshcat page: the widget
+
+        # (c) The kernel: no child process, no meshcat/ZMQ server anywhere, no port it did not have before rcm_edu.
+        kernel = json.loads((tmp_path / "kernel.json").read_text())
+        assert [p.cmdline() for p in psutil.Process(kernel["pid"]).children(recursive=True)] == []
+        assert not [p.pid for p in psutil.process_iter(["cmdline"])
+                    if "meshcat" in " ".join(p.info["cmdline"] or ())]
+        with open(kernel["connection_file"]) as f:
+            connection = json.load(f)
+        own = {connection[k] for k in ("shell_port", "iopub_port", "stdin_port", "control_port", "hb_port")}
+        before = set(kernel["before"])
+        assert own <= before and len(before - own) <= 1  # the IOPub pipe (ipykernel 7.4)
+
+        # (b) A click: the view paints the motion's show() calls and ends at the pose reached, marker shown.
+        image = page.locator(".rcm-camera")
+        wait_for(lambda: image.evaluate("e => e.complete && e.naturalWidth") == APP_SIZE[0], timeout=60,
+                 message="the camera image in the page")
+        image.scroll_into_view_if_needed()
+        box = image.bounding_box()
+        seq_before = page.evaluate(PAINTED_SEQ)
+        page.evaluate(RECORD_PAINTS)
+        page.mouse.click(box["x"] + (aim[0] + 0.5) * box["width"] / APP_SIZE[0],
+                         box["y"] + (aim[1] + 0.5) * box["height"] / APP_SIZE[1])
+        wait_for(lambda: app_field(page, "clicks") == "1" and app_field(page, "state") == "idle", timeout=120,
+                 interval=0.2, message="the kernel to report the click's move")
+        assert app_field(page, "message").startswith("reached"), app_field(page, "message")
+        canvas.scroll_into_view_if_needed()
+        moved = wait_for(lambda: shot if changed_share(shot := screenshot(canvas), home) > 0.002
+                         and marker_pixels(shot) >= 3 else None, timeout=60, interval=0.3,
+                         message="the 3-D view to show the needle moved and the clicked point")
+        assert drawn(moved)
+        samples = page.evaluate("() => { cancelAnimationFrame(window.__rcm_tick); return window.__rcm_samples; }")
+        assert kernel_listening_ports(kernel["pid"]) <= before  # after the click as well
+    seqs = [s for _, s in samples]
+    changes = [(t, s) for (t, s), (_, prev) in zip(samples[1:], samples[:-1], strict=True) if s != prev]
+    assert seqs[-1] > seq_before + 1  # the mark and at least one show() during the motion were painted
+    # What was measured (printed; speed is for benchmarks/): how many batches were sent during the motion and how
+    # many distinct ones the page painted, over how long.
+    if len(changes) >= 2:
+        span = (changes[-1][0] - changes[0][0]) / 1000
+        print(f"3-D view during the click: batches {seq_before} -> {seqs[-1]} ({seqs[-1] - seq_before} sent), "
+              f"{len(changes)} paints seen over {span:.2f} s ({len(changes) / max(span, 1e-3):.1f} paints/s), "
+              f"{len(samples)} animation frames")

@@ -299,3 +299,59 @@ def test_auto_is_the_widget_in_a_kernel_and_the_server_in_a_terminal_ipython():
     terminal = subprocess.run([str(ipython), "--quick", "-c", code], capture_output=True, text=True, timeout=120,
                               check=True).stdout
     assert terminal.strip().splitlines()[-1] == "server"
+
+
+def descendants(widget) -> list:
+    """Every widget inside ``widget`` (children of boxes, recursively), ``widget`` first."""
+    out, stack = [], [widget]
+    while stack:
+        w = stack.pop()
+        out.append(w)
+        stack.extend(getattr(w, "children", ()))
+    return out
+
+
+def test_the_click_app_shows_the_viewer_widget_itself_and_sends_one_show_per_physics_chunk(monkeypatch):
+    """Widget mode: the app's page holds the viewer's widget (no Output, no iframe); during a click each physics
+    chunk sends the 3-D view one message, its needle tip at PyBullet's tip link then."""
+    import ipywidgets
+
+    from rcm_edu import CameraSpec, ClickApp
+    from rcm_edu.pipeline import centre_pixel
+
+    with Viewer(transport="widget") as viewer, ClickApp(viewer=viewer, camera=CameraSpec(320, 180)) as app:
+        inside = descendants(app.widget)
+        assert any(w is viewer.widget for w in inside)
+        assert not [w for w in inside if isinstance(w, ipywidgets.Output)]
+        assert not [w for w in inside if isinstance(w, ipywidgets.HTML) and "<iframe" in w.value]
+        page = Page(viewer.widget, monkeypatch)
+        chunks = []
+        on_chunk = app.session.on_chunk
+
+        def counted(clock):
+            sent = len(page.messages)
+            on_chunk(clock)
+            chunks.append((page.messages[sent:], app.sim.link_pose(app.sim.tip_link)[:3, 3]))  # PyBullet's tip
+
+        monkeypatch.setattr(app.session, "on_chunk", counted)
+        result = app.click(*centre_pixel(app.frame, app.sim.target_ids[0]))
+        assert result.ok, result.message
+        assert len(chunks) >= 2
+        for messages, tip in chunks:
+            assert len(messages) == 1  # one batched show per chunk
+            sent = {c["path"]: c for c in (umsgpack.unpackb(bytes(b)) for b in messages[0][1])}
+            assert {f"{ROOT}/needle", f"{ROOT}/camera", f"{ROOT}/yaw_link", f"{ROOT}/linkage/crank"} <= set(sent)
+            T = np.array(sent[f"{ROOT}/needle"]["matrix"]).reshape(4, 4, order="F")  # three.js: column-major
+            np.testing.assert_allclose(T[:3, 3], tip, atol=1e-6)  # PyBullet's float32 frames
+    assert viewer.widget.comm is None  # closed with the viewer, not before
+
+
+def test_teleop_shows_the_viewer_widget_itself_as_large_as_the_preview_and_leaves_it_open():
+    from rcm_edu import CameraSpec, RCMSim, Teleop
+
+    with RCMSim(camera=CameraSpec(160, 90), seed=0) as sim, Viewer(transport="widget") as viewer:
+        teleop = Teleop(sim, viewer=viewer, preview=CameraSpec(200, 100))
+        assert any(w is viewer.widget for w in descendants(teleop.widget))
+        assert viewer.widget.height == 200  # twice the preview's height, as the image beside it is shown
+        teleop.close()
+        assert viewer.widget.comm is not None  # the viewer's widget: closed with the viewer
