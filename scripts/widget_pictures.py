@@ -12,7 +12,7 @@ down to that one.
 This script copies each notebook into a temporary folder, opens it in JupyterLab (started here
 on 127.0.0.1, a free port, a token; headless Debian Chromium through Playwright, the helpers of
 tests/browser.py), runs its cells one by one, and after each code cell under a picture cell
-waits for the output to settle (images loaded, meshcat's canvas drawn), screenshots it, scales
+waits for the output to settle (images loaded, the 3-D views painted), screenshots it, scales
 it to at most WIDTH CSS px and stores it as a JPEG attachment of the picture cell in the
 notebook under notebooks/. Nothing else in the notebook changes, so it needs no re-execution.
 """
@@ -61,15 +61,22 @@ def picture_cells(notebook) -> dict[int, tuple[int, str]]:
 
 
 def settle(page, index: int) -> None:
-    """Wait until the output of cell ``index`` has loaded its images and its meshcat frames have drawn."""
+    """Wait until the output of cell ``index`` has loaded its images, its widget 3-D views have painted the scene
+    (``.rcm-edu-view3d[data-painted-seq]``) and its meshcat frames (server mode) have drawn."""
     images = """(i) => [...window.jupyterapp.shell.currentWidget.content.widgets[i].node.querySelectorAll(
                     '.jp-OutputArea img')].every(img => img.complete && img.naturalWidth > 0)"""
     wait_for(lambda: page.evaluate(images, index), timeout=60, message=f"the images of cell {index}")
+    views = """(i) => { const out = window.jupyterapp.shell.currentWidget.content.widgets[i].node;
+                        const all = out.querySelectorAll('.rcm-edu-view3d');
+                        return [all.length, out.querySelectorAll('.rcm-edu-view3d[data-painted-seq]').length]; }"""
+    wait_for(lambda: (counts := page.evaluate(views, index))[0] == counts[1], timeout=120,
+             message=f"the 3-D views of cell {index} to paint")
     frames = [f for f in page.frames if re.match(r"https?://127\.0\.0\.1:\d+/static/", f.url)]
     for frame in frames:
         wait_for(lambda f=frame: f.evaluate("() => !!document.querySelector('canvas')"), timeout=60,
                  message="a meshcat canvas")
-    time.sleep(DRAW_TIME if frames else 1.0)
+    three_d = frames or page.evaluate(views, index)[0]
+    time.sleep(DRAW_TIME if three_d else 1.0)
 
 
 def shoot(page, index: int) -> bytes:
