@@ -1,6 +1,6 @@
-"""The meshcat server process of :mod:`rcm_edu.viz`, listening on 127.0.0.1 only.
+"""The meshcat server process of :mod:`rcm_edu.viewer_server`, listening on 127.0.0.1 only.
 
-Run as ``python -m rcm_edu._meshcat_server --port P --parent-pid PID``; :mod:`rcm_edu.viz`
+Run as ``python -m rcm_edu._meshcat_server --port P --parent-pid PID``; :mod:`rcm_edu.viewer_server`
 starts it, one per kernel. meshcat-python 0.3.2's ``ZMQWebSocketBridge`` binds its ZMQ socket
 on the host it is given, but its web server calls tornado's ``Application.listen(port)``
 without an address, which listens on every interface. :class:`LoopbackBridge` builds the same
