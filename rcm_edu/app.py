@@ -412,7 +412,7 @@ class ClickView:
         if app.viewer is not None:
             view = app.viewer.cell(height=420)
             if app.viewer.widget is not None:  # widget mode: the viewer's own widget, on the page's connection
-                self.view3d = widgets.Box([view], layout=widgets.Layout(width="42%"))
+                self.view3d = widgets.VBox([view], layout=widgets.Layout(width="42%"))  # a column: it fills the width
             else:  # server mode: an iframe of its page in an Output (into the widget, not the cell)
                 self.view3d = widgets.Output(layout=widgets.Layout(width="42%"))
                 self.view3d.append_display_data(view)

@@ -553,16 +553,15 @@ class _Controls:
         if preview is not None:
             self.image = widgets.Image(format="jpeg", layout=widgets.Layout(width=f"{2 * preview.width}px"))
             views.append(self.image)
-        shared = []  # the viewer's own widget: closed with the viewer, not with the panel
         if teleop.viewer is not None:
-            size = preview or PREVIEW  # the 3-D view as large as the image beside it
-            if teleop.viewer.widget is not None:
-                shared.append(teleop.viewer.cell(height=2 * size.height))
+            size = preview or PREVIEW  # the 3-D view as wide as the image beside it
+            if teleop.viewer.widget is not None:  # the viewer's own widget, at the viewer's height: it may show
+                # elsewhere too (the click app's, when attached), so the panel neither resizes nor closes it
+                views.append(widgets.VBox([teleop.viewer.widget], layout=widgets.Layout(width=f"{2 * size.width}px")))
             else:
                 views.append(widgets.HTML(f'<iframe src="{teleop.viewer.url}" width="{2 * size.width}" '
                                           f'height="{2 * size.height}" style="border:0"></iframe>'))
-        shown = views + shared
-        self.widget = widgets.VBox([widgets.HBox(shown), self.panel]) if shown else self.panel
+        self.widget = widgets.VBox([widgets.HBox(views), self.panel]) if views else self.panel
         boxes = [self.widget, self.panel, self.buttons, *self.buttons.children, *views]
         self._owned = [self._key_events, self.controller, self.mode_switch, self.speed_slider, self.keypad,
                        self.status, *boxes]

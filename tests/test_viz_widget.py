@@ -346,12 +346,25 @@ def test_the_click_app_shows_the_viewer_widget_itself_and_sends_one_show_per_phy
     assert viewer.widget.comm is None  # closed with the viewer, not before
 
 
-def test_teleop_shows_the_viewer_widget_itself_as_large_as_the_preview_and_leaves_it_open():
+def test_teleop_shows_the_viewer_widget_itself_and_leaves_its_height_and_life_to_the_viewer():
     from rcm_edu import CameraSpec, RCMSim, Teleop
 
     with RCMSim(camera=CameraSpec(160, 90), seed=0) as sim, Viewer(transport="widget") as viewer:
+        viewer.cell(height=333)
         teleop = Teleop(sim, viewer=viewer, preview=CameraSpec(200, 100))
         assert any(w is viewer.widget for w in descendants(teleop.widget))
-        assert viewer.widget.height == 200  # twice the preview's height, as the image beside it is shown
+        assert viewer.widget.height == 333
         teleop.close()
         assert viewer.widget.comm is not None  # the viewer's widget: closed with the viewer
+
+
+def test_a_teleop_attached_to_the_click_app_leaves_the_app_3d_view_as_it_was():
+    """attach() builds a Teleop on the app's viewer; the app's 3-D view keeps its height (420 px) and stays open."""
+    from rcm_edu import CameraSpec, ClickApp
+    from rcm_edu.teleop import attach
+
+    with Viewer(transport="widget") as viewer, ClickApp(viewer=viewer, camera=CameraSpec(320, 180)) as app:
+        height = app.viewer.widget.height
+        attach(app)
+        assert app.viewer.widget.height == height == 420
+        assert any(w is app.viewer.widget for w in descendants(app.widget))
