@@ -34,7 +34,6 @@ GENERATED = {"_generated.py"}
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
 #: Classes longer than MAX_CLASS_LINES on main at 0e456d6, with their length then (lines): each may shrink, not grow.
 LONG_CLASSES = {
-    "sim.py:RCMSim": 499,  # branch pipeline (joint waypoints); control and camera have landed
 }
 
 # issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
