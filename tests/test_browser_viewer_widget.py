@@ -2,7 +2,9 @@
 
 The kernel's viewer (``rcm_edu.Viewer()``, "auto") is a widget: its canvas draws the scene with WebGL,
 follows ``show(q)``, the kernel opens no port beyond its connection file's and starts no meshcat server,
-and a page reload shows the same scene (the kernel replays it). Under CI these tests must run.
+and a page reload shows the same scene (the kernel replays it). In Voilà, a notebook's view shows what was drawn before
+the page loaded, and the click app's view (``apps/click_app.ipynb`` as it is) draws, follows a click, and its kernel
+opens no port and starts no server. Under CI these tests must run.
 """
 
 import json
