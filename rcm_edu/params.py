@@ -6,7 +6,7 @@ below the remote centre, z up; the remote centre is at ``(0, 0, l1)``.
 
 Other numbers live with what they describe, once each: the table and the targets, the world rather than
 the robot, in :mod:`rcm_edu.scene`; the shapes of the links, which only the URDF uses, in
-:mod:`rcm_edu.robot`; the viewer's drawing sizes in :mod:`rcm_edu.viz`.
+:mod:`rcm_edu.robot`; the viewer's drawing sizes in :mod:`rcm_edu.viewer_drawing`.
 """
 
 from __future__ import annotations

@@ -31,13 +31,10 @@ REPEAT_LINES = 6
 #: Written by ``make generate`` from the sympy derivation: it restates the derivation by design.
 GENERATED = {"_generated.py"}
 
-# issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
-#: Classes longer than MAX_CLASS_LINES on main at 0e456d6, with their length then (lines): each may shrink, not grow.
-LONG_CLASSES = {
-}
-
-# issue 15: being split on branches pipeline/jog/...; the lead empties this at merge.
-#: Repeated blocks on main at 0e456d6 ("file ~ file: first line" -> lines in the block): each may shrink, not grow.
+#: Classes allowed past MAX_CLASS_LINES, with their length (lines): none since issue 15 split the last ones. An entry
+#: is a debt with its size: it may shrink, not grow, and must go once the class fits.
+LONG_CLASSES: dict[str, int] = {}
+#: Repeated blocks allowed ("file ~ file: first line" -> lines in the block), on the same terms: none.
 REPEATED_BLOCKS: dict[str, int] = {}
 
 #: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (CONTRIBUTING.md). A package
