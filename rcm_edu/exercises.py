@@ -15,8 +15,10 @@ import numpy as np
 
 from .camera import PinholeCamera, depth_to_buffer, linearize_depth
 from .control import pd_gains, step_metrics
-from .kinematics import axis_distance_to_remote_centre, fk, jacobian, tip_position
-from .params import CameraSpec, RCMParams
+from .errors import InputTypeError
+from .kinematics import fk, jacobian, tip_position
+from .params import JOINT_NAMES, CameraSpec, RCMParams
+from .validation import describe
 
 #: How many failing cases a report lists before it summarises the rest.
 SHOWN_FAILURES = 5
@@ -140,41 +142,80 @@ def check_fk(student_fk: Callable[[np.ndarray, float], np.ndarray], n: int = 200
 
 def check_axis_distance(student_distance: Callable[[np.ndarray, np.ndarray], float], n: int = 200) -> CheckResult:
     """Exercise 1.3: ``student_distance(T, c)``: distance (m) from point ``c`` to the line through
-    frame ``T``'s origin along its z axis. Checked on FK poses (distance 0 to the remote centre)
-    and on points moved off the axis by a known amount.
+    frame ``T``'s origin along its z axis.
+
+    Cases on FK poses: the remote centre itself (distance 0) and points placed by construction at a
+    known distance from the line, ``c = o + s z + r (cos phi x + sin phi y)`` with frame T's axes
+    ``x, y, z``: ``s`` anywhere along the line (behind and past the tip), ``r`` from 0 to 50 mm and
+    ``phi`` all round it. So the component along one axis, or the distance to the tip, fails.
 
     >>> check_axis_distance(lambda T, c: float(np.linalg.norm(np.cross(c - T[:3, 3], T[:3, 2]))))
     PASS check_axis_distance: all 200 cases within 1e-09 m
-    >>> check_axis_distance(lambda T, c: float(np.linalg.norm(c - T[:3, 3]))).ok  # distance to the tip
-    False
+    >>> along_x = check_axis_distance(lambda T, c: abs(float((c - T[:3, 3]) @ T[:3, 0])))
+    >>> print(along_x.failures[0].split(": ", 2)[2])
+    answered 4.5 mm, should be 4.8 mm: that is the offset along frame C's x alone; \
+the distance to a line counts every direction perpendicular to it
     """
     params = RCMParams()
     rng = np.random.default_rng(13)
     poses = _random_poses(n, params, seed=12)
 
-    def case(q, offset):
+    def case(q, along, off, phi):
         T = fk(q, params)
-        # Move the remote centre off the axis along frame C's x (perpendicular to the needle).
-        c = params.remote_centre + offset * T[:3, 0]
-        want = float(axis_distance_to_remote_centre(T, params)) + offset
-        got = float(student_distance(T.copy(), c))
-        if abs(got - want) < 1e-9:
+        x, y, z, o = T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3]
+        c = o + along * z + off * (np.cos(phi) * x + np.sin(phi) * y)
+        got = float(student_distance(T.copy(), c.copy()))
+        if abs(got - off) < 1e-9:
             return None
-        return f"{_q_label(q)}, point {offset:.3f} m off the axis: answered {got:.3f} m"
+        text = f"answered {1e3 * got:.1f} mm, should be {1e3 * off:.1f} mm"
+        for wrong, what in ((abs(off * np.cos(phi)), "the offset along frame C's x alone"),
+                            (abs(off * np.sin(phi)), "the offset along frame C's y alone"),
+                            (np.hypot(along, off), "the distance to the frame's origin (the tip), not to the line"),
+                            (abs(along), "the distance along the line, not from it")):
+            if abs(got - wrong) < 1e-9:
+                text += f": that is {what}"
+                if "alone" in what:
+                    text += "; the distance to a line counts every direction perpendicular to it"
+                break
+        return text
 
-    offsets = np.where(np.arange(n) % 2 == 0, 0.0, rng.uniform(0.001, 0.05, n))
-    cases = [(f"case {i}", lambda q=q, o=o: case(q, o)) for i, (q, o) in enumerate(zip(poses, offsets, strict=True))]
+    cases = []
+    for i, q in enumerate(poses):
+        if i % 4 == 0:  # the remote centre: d behind the tip, on the line
+            along, off, label = -q[2], 0.0, "the remote centre"
+        else:
+            along = float(rng.uniform(-0.5, 0.2))
+            off = 0.0 if i % 4 == 1 else float(rng.uniform(0.001, 0.05))
+            label = f"a point {1e3 * off:.1f} mm off the line, {1e3 * along:+.1f} mm along it"
+        phi = float(rng.uniform(0.0, 2 * np.pi))
+        cases.append((f"case {i}: {_q_label(q)}, {label}", lambda q=q, s=along, r=off, a=phi: case(q, s, r, a)))
     return _run("check_axis_distance", cases, "1e-09 m")
 
 
 # -- notebook 02 -------------------------------------------------------------------------
 
 
+def _branch_note(q: np.ndarray) -> str:
+    """Why a joint vector that puts the tip right is still not this robot's answer (its limits, its branch)."""
+    if q[2] < 0:
+        return ("d < 0: the branch (theta1 + 180 deg, theta2 -> -theta2, d -> -d) reaches the same point with the "
+                "needle reversed through the remote centre; insertion is a distance, d > 0")
+    if np.cos(q[1]) < 0:
+        return ("cos theta2 < 0: the other branch (theta1 + 180 deg, theta2 -> 180 deg - theta2) tips the needle "
+                "past the vertical, which motor B's limits exclude")
+    if not -np.pi <= q[0] <= np.pi:
+        return "theta1 is a whole turn off: the same pose as theta1 wrapped into [-180, 180] deg, outside the limits"
+    return "outside the joint limits"
+
+
 def check_ik(student_ik: Callable[[np.ndarray, float], np.ndarray], n: int = 400) -> CheckResult:
-    """Exercise 2.1: ``student_ik(p, l1)`` returns ``q`` that puts the tip at ``p`` (one target).
+    """Exercise 2.1: ``student_ik(p, l1)`` returns ``q`` that puts the tip at ``p`` (one target), within
+    the joint limits of :class:`~rcm_edu.params.RCMParams`.
 
     Targets cover every quadrant of the workspace; a case fails when the tip of the answer
-    misses ``p`` by more than 1e-9 m. The seed's ``atan(y/x)`` fails about half of them.
+    misses ``p`` by more than 1e-9 m, or when it hits ``p`` from outside the limits: the other
+    branch (``cos theta2 < 0``, e.g. theta2 = 237 deg), a negative insertion ``d``, theta1 a turn off.
+    The seed's ``atan(y/x)`` fails about half of them.
 
     >>> from rcm_edu import ik
     >>> check_ik(lambda p, l1: ik(p))
@@ -182,32 +223,78 @@ def check_ik(student_ik: Callable[[np.ndarray, float], np.ndarray], n: int = 400
     >>> seed_ik = lambda p, l1: np.array([np.arctan(p[1] / p[0]), *ik(p)[1:]])
     >>> print(check_ik(seed_ik).failures[0])
     case 0: p = (+0.049, -0.245, +0.079) m: the tip lands 0.500 m away
+    >>> other_branch = lambda p, l1: ik(p) + [np.pi, 0, 0] - [0, 2 * ik(p)[1] - np.pi, 0]
+    >>> print(check_ik(other_branch).failures[0].split(": ", 2)[2])
+    the tip is right, but theta2 = 221.5 deg is outside [-90.0, -10.0] deg: cos theta2 < 0: the other branch \
+(theta1 + 180 deg, theta2 -> 180 deg - theta2) tips the needle past the vertical, which motor B's limits exclude
     """
     params = RCMParams()
     targets = tip_position(_random_poses(n, params, seed=21), params)
+    lim = params.limits
 
     def case(p):
         q = np.asarray(student_ik(p.copy(), params.l1), dtype=float)
+        if q.shape != (3,):
+            return f"{_p_label(p)}: answered shape {q.shape}, should be (3,)"
         miss = float(np.linalg.norm(tip_position(q, params) - p))
-        return None if miss < 1e-9 else f"{_p_label(p)}: the tip lands {miss:.3f} m away"
+        if not miss < 1e-9:
+            return f"{_p_label(p)}: the tip lands {miss:.3f} m away"
+        outside = (q < lim[:, 0] - 1e-9) | (q > lim[:, 1] + 1e-9)
+        if not outside.any():
+            return None
+        # Name the joint that shows the branch: d < 0 first, then cos theta2 < 0, then whatever is outside.
+        j = 2 if q[2] < 0 else 1 if np.cos(q[1]) < 0 else int(np.argmax(outside))
+        scale, unit = (1e3, "mm") if j == 2 else (180 / np.pi, "deg")
+        value = (f"{JOINT_NAMES[j]} = {scale * q[j]:.1f} {unit} is outside [{scale * lim[j, 0]:.1f}, "
+                 f"{scale * lim[j, 1]:.1f}] {unit}")
+        return f"{_p_label(p)}: the tip is right, but {value}: {_branch_note(q)}"
 
     return _run("check_ik", [(f"case {i}", lambda p=p: case(p)) for i, p in enumerate(targets)], "1e-09 m")
 
 
+#: A hand-derived Jacobian of this robot agrees with the package's to rounding (about 1e-16 per entry); central finite
+#: differences at best to about 5e-13 (rounding against truncation, whatever the step): the tolerance lies between.
+JACOBIAN_TOLERANCE = 1e-13
+
+
 def check_jacobian(student_jacobian: Callable[[np.ndarray], np.ndarray], n: int = 200) -> CheckResult:
-    """Exercise 2.2: ``student_jacobian(q)`` returns the 3x3 tip Jacobian ``d tip / d q``.
+    """Exercise 2.2: ``student_jacobian(q)`` returns the 3x3 tip Jacobian ``d tip / d q``, derived by hand.
+
+    The tolerance, 1e-13 per entry, is what a hand-derived formula meets (rounding only, about
+    1e-16) and what central finite differences cannot (at best about 5e-13, whatever the step): the
+    exercise asks for the derivative, and a failure within 1e-5 says it looks like a difference quotient.
 
     >>> check_jacobian(lambda q: jacobian(q))
-    PASS check_jacobian: all 200 cases within 1e-09 per entry
+    PASS check_jacobian: all 200 cases within 1e-13 per entry
+    >>> h = 1e-3
+    >>> central = lambda q: np.column_stack([(tip_position(q + e) - tip_position(q - e)) / (2 * h)
+    ...                                      for e in h * np.eye(3)])
+    >>> print(check_jacobian(central).failures[0].split(": ", 2)[2])
+    column d/d theta2 off by 1.02e-08: agrees only as far as a finite difference does; the exercise asks for the \
+derivative itself, by hand (exact up to rounding)
     """
     params = RCMParams()
 
     def case(q):
-        err = np.abs(np.asarray(student_jacobian(q.copy()), dtype=float) - jacobian(q, params)).max()
-        return None if err < 1e-9 else f"{_q_label(q)}: largest entry error {err:.3g}"
+        got = np.asarray(student_jacobian(q.copy()), dtype=float)
+        if got.shape != (3, 3):
+            return f"{_q_label(q)}: answered shape {got.shape}, should be (3, 3)"
+        want = jacobian(q, params)
+        err = np.abs(got - want)
+        if err.max() < JACOBIAN_TOLERANCE:
+            return None
+        column = int(np.argmax(err.max(axis=0)))
+        text = f"{_q_label(q)}: column d/d {JOINT_NAMES[column]} off by {err.max():.3g}"
+        if np.abs(got.T - want).max() < JACOBIAN_TOLERANCE:
+            text += ": the transpose (rows are the tip's x, y, z; columns the joints)"
+        elif err.max() < 1e-5:
+            text += (": agrees only as far as a finite difference does; the exercise asks for the derivative "
+                     "itself, by hand (exact up to rounding)")
+        return text
 
     poses = _random_poses(n, params, seed=22)
-    return _run("check_jacobian", [(f"case {i}", lambda q=q: case(q)) for i, q in enumerate(poses)], "1e-09 per entry")
+    return _run("check_jacobian", [(f"case {i}", lambda q=q: case(q)) for i, q in enumerate(poses)],
+                "1e-13 per entry")
 
 
 # -- notebook 03 -------------------------------------------------------------------------
@@ -263,18 +350,60 @@ def check_pixel_to_camera(student_pixel_to_camera: Callable[[float, float, float
 
 _K_ENTRIES = {(0, 0): "fx", (1, 1): "fy", (0, 2): "cx", (1, 2): "cy"}
 
+#: Principal-point conventions a student meets, for an image side of n pixels: where, its formula, whose it is.
+PRINCIPAL_POINT_CONVENTIONS = (
+    (lambda n: (n - 1) / 2, "(n-1)/2", "OpenCV's image centre, pixel centres at integers (this camera's)"),
+    (lambda n: (n + 1) / 2, "(n+1)/2", "the default of Gazebo's ROS camera plugin (what its camera_info reports)"),
+    (lambda n: n / 2, "n/2", "the image centre with pixel corners at integers (the seed's (640, 360) at 1280x720)"),
+)
+
+
+def _principal_point_convention(value: float, n: int) -> tuple[str, str] | None:
+    """The convention of :data:`PRINCIPAL_POINT_CONVENTIONS` that puts the principal point at ``value`` (px)."""
+    for where, formula, whose in PRINCIPAL_POINT_CONVENTIONS:
+        if abs(value - where(n)) < 1e-9:
+            return formula, whose
+    return None
+
+
+def _principal_point_report(got: np.ndarray, want: np.ndarray, w: int, h: int) -> str:
+    """What is wrong with the principal point ``got[:2, 2]``, naming the convention it follows when it follows one."""
+    (cx, cy), (wx, wy) = got[:2, 2], want[:2, 2]
+    if abs(cx - w / 2) < 1e-9 and abs(cy - (h / 2 - 1)) < 1e-9:
+        return (f"principal point ({cx:g}, {cy:g}) = (W/2, H/2 - 1), where PyBullet's TinyRenderer samples with a "
+                f"symmetric frustum; RCMSim shifts its frustum half a pixel to put it at OpenCV's ((W-1)/2, (H-1)/2) "
+                f"= ({wx:g}, {wy:g})")
+    found = _principal_point_convention(cx, w), _principal_point_convention(cy, h)
+    if found[0] is not None and found[0] == found[1]:
+        formula, whose = found[0]
+        off = f"{abs(cx - wx):.3g} px off per axis" if abs(abs(cx - wx) - abs(cy - wy)) < 1e-9 else \
+            f"cx off by {abs(cx - wx):.3g} px, cy off by {abs(cy - wy):.3g} px"
+        return (f"principal point ({cx:g}, {cy:g}) = ({formula.replace('n', 'W')}, {formula.replace('n', 'H')}), "
+                f"{whose}; this camera's is OpenCV's ((W-1)/2, (H-1)/2) = ({wx:g}, {wy:g}): {off}")
+    parts = []
+    for name, value, right, n, convention in (("cx", cx, wx, "W", found[0]), ("cy", cy, wy, "H", found[1])):
+        if abs(value - right) >= 1e-9:
+            named = f" ({name} = {convention[0].replace('n', n)}, {convention[1]})" if convention else ""
+            parts.append(f"{name} off by {abs(value - right):.3g} px{named}")
+    return ", ".join(parts)
+
 
 def check_intrinsics(student_intrinsics: Callable[[int, int, float], np.ndarray]) -> CheckResult:
     """Exercise 3.2: ``student_intrinsics(width, height, fov_x_deg)`` returns ``K`` (3x3, px) of the camera
     ``RCMSim`` renders: square pixels, horizontal field of view ``fov_x_deg`` (degrees), principal
-    point at the image centre with pixel centres at integers.
+    point at the image centre with pixel centres at integers (OpenCV's ``((W-1)/2, (H-1)/2)``).
+
+    A principal point in another convention is named in the report (:data:`PRINCIPAL_POINT_CONVENTIONS`):
+    Gazebo's ROS camera ``((W+1)/2, (H+1)/2)``, or ``(W/2, H/2)`` as the seed's (640, 360).
 
     >>> f = lambda W, fov: (W / 2) / np.tan(np.radians(fov) / 2)
     >>> K = lambda W, H, fov: np.array([[f(W, fov), 0, (W - 1) / 2], [0, f(W, fov), (H - 1) / 2], [0, 0, 1]])
     >>> check_intrinsics(K)
     PASS check_intrinsics: all 12 cases within 1e-09 px per entry
     >>> print(check_intrinsics(lambda W, H, fov: np.array([[277.0, 0, 640], [0, 277, 360], [0, 0, 1]])).failures[0])
-    1280x720 px, fov_x 60.0 deg: fx off by 832 px, cx off by 0.5 px, fy off by 832 px, cy off by 0.5 px
+    1280x720 px, fov_x 60.0 deg: fx off by 832 px, fy off by 832 px; principal point (640, 360) = (W/2, H/2), \
+the image centre with pixel corners at integers (the seed's (640, 360) at 1280x720); this camera's is OpenCV's \
+((W-1)/2, (H-1)/2) = (639.5, 359.5): 0.5 px off per axis
     """
     rng = np.random.default_rng(33)
     sizes = [(1280, 720, 60.0), (320, 240, 60.0), (640, 480, 45.0), (1920, 1080, 90.0), (800, 600, 70.0),
@@ -289,9 +418,11 @@ def check_intrinsics(student_intrinsics: Callable[[int, int, float], np.ndarray]
         bad = np.abs(got - want) >= 1e-9
         if not bad.any():
             return None
-        off = [(_K_ENTRIES.get((int(i), int(j)), f"K[{i}, {j}]"), abs(got[i, j] - want[i, j]))
-               for i, j in np.argwhere(bad)]
-        return ", ".join(f"{name} off by {err:.3g} px" for name, err in off)
+        off = np.abs(got - want)
+        entries = ", ".join(f"{_K_ENTRIES.get((int(i), int(j)), f'K[{i}, {j}]')} off by {off[i, j]:.3g} px"
+                            for i, j in np.argwhere(bad) if j != 2 or i == 2)
+        centre = _principal_point_report(got, want, w, h) if bad[:2, 2].any() else ""
+        return "; ".join(part for part in (entries, centre) if part)
 
     cases = [(f"{w}x{h} px, fov_x {fov:.1f} deg", lambda w=w, h=h, f=fov: case(w, h, f)) for w, h, fov in sizes]
     return _run("check_intrinsics", cases, "1e-09 px per entry")
@@ -499,6 +630,29 @@ def _step_cases(n: int, seed: int) -> list[tuple[str, np.ndarray, np.ndarray, fl
     return out
 
 
+def _settling_readings(t: np.ndarray, y: np.ndarray, target: float, band: float) -> list[tuple[float, str]]:
+    """Settling times (s) that common misreadings of the definition give for one log, each with what it reads."""
+    step = abs(target - y[0])
+    inside = np.abs(y - target) <= band * step
+
+    def last_entry(inside):
+        if not inside[-1]:
+            return np.inf
+        outside = np.nonzero(~inside)[0]
+        return float(t[outside[-1] + 1] - t[0]) if outside.size else 0.0
+
+    readings = [(float(t[np.argmax(inside)] - t[0]) if inside.any() else np.inf,
+                 "the first entry into the band; the settling time is the last one, after which the response "
+                 "stays inside")]
+    if target != 0:
+        readings.append((last_entry(np.abs(y - target) <= band * abs(target)),
+                         "the band taken as a share of the target value; it is a share of the step, "
+                         "band * |target - y[0]|"))
+    readings.append((last_entry(np.abs(y - target) <= band),
+                     "the band taken in the signal's units; it is a share of the step, band * |target - y[0]|"))
+    return readings
+
+
 def check_settling_time(student_settling_time: Callable[[np.ndarray, np.ndarray, float, float], float],
                         n: int = 40) -> CheckResult:
     """Exercise 5.1: ``student_settling_time(t, y, target, band)`` returns the settling time (s, from
@@ -507,23 +661,41 @@ def check_settling_time(student_settling_time: Callable[[np.ndarray, np.ndarray,
     outside the band.
 
     Cases: closed-form second-order steps (:func:`_step_cases`), logged every 1 ms; an
-    answer passes within one sample (1 ms) of :func:`rcm_edu.control.step_metrics`'s.
+    answer passes within one sample (1 ms) of :func:`rcm_edu.control.step_metrics`'s. A failure
+    gives both times in ms and names the misreading it matches (the first entry into the band, a
+    band not scaled by the step, an answer in ms, a finite time for a log that never settles).
 
     >>> from rcm_edu.control import settling_time
     >>> check_settling_time(lambda t, y, target, band: settling_time(t, y - target, band * abs(target - y[0])))
     PASS check_settling_time: all 40 cases within 1 ms (one sample)
     >>> first_entry = lambda t, y, target, band: t[np.argmax(np.abs(y - target) <= band * abs(target - y[0]))]
-    >>> check_settling_time(first_entry).ok
-    False
+    >>> print(check_settling_time(first_entry).failures[0].split(": ", 1)[1])
+    answered 56.0 ms, should be 221.4 ms (165.4 ms early): that is the first entry into the band; the settling \
+time is the last one, after which the response stays inside
     """
     def case(t, y, target, band):
         want = step_metrics(t, y, target, band=band).settling_time
         got = float(np.asarray(student_settling_time(t.copy(), y.copy(), target, band), dtype=float))
         if want == np.inf:
-            return None if got == np.inf else f"answered {got:.3g} s, should be inf (the log ends outside the band)"
+            if got == np.inf:
+                return None
+            short = abs(target - y[-1]) / abs(target - y[0])
+            return (f"answered {1e3 * got:.1f} ms, should be inf: the log ends {100 * short:.1f} % of the step from "
+                    f"the target, outside the {100 * band:.0f} % band, so the response has not settled (a steady-state "
+                    f"error, or a log too short)")
         if abs(got - want) <= 1e-3:
             return None
-        return f"answered {got:.3g} s, should be {want:.3g} s"
+        if got == np.inf:
+            return (f"answered inf, should be {1e3 * want:.1f} ms: the response enters the band for the last time "
+                    f"there and stays inside to the end of the log")
+        if want > 0 and abs(got - 1e3 * want) <= 1.0:
+            return f"answered {got:.4g}, should be {want:.4g} s: that is the time in ms; answer in seconds"
+        early = f"{abs(got - want) * 1e3:.1f} ms {'early' if got < want else 'late'}"
+        text = f"answered {1e3 * got:.1f} ms, should be {1e3 * want:.1f} ms ({early})"
+        for reading, what in _settling_readings(t, y, target, band):
+            if abs(got - reading) <= 1e-3 and abs(reading - want) > 3e-3:  # a misreading this log tells apart
+                return f"{text}: that is {what}"
+        return f"{text}; one 1-ms sample is allowed"
 
     cases = [(label, lambda t=t, y=y, g=g, b=b: case(t, y, g, b)) for label, t, y, g, b, *_ in _step_cases(n, seed=51)]
     return _run("check_settling_time", cases, "1 ms (one sample)")
@@ -822,8 +994,122 @@ def _u_label(u) -> str:
     return f"({u[0]:+.2f}, {u[1]:+.2f}, {u[2]:+.2f})"
 
 
+# -- the package's answers, and adopting a student's function ------------------------------
+
+
+def _intrinsics_answer(width, height, fov_x_deg):
+    return PinholeCamera.from_spec(CameraSpec(width=width, height=height, fov_x_deg=fov_x_deg)).K
+
+
+def _plan_answer(p, q_now):
+    from .kinematics import ik
+    from .pipeline import approach_waypoints
+
+    return approach_waypoints(q_now, ik(p, q_ref=q_now))
+
+
+def _settling_answer(t, y, target, band):
+    from .control import settling_time
+
+    return settling_time(t, np.asarray(y) - target, band * abs(target - y[0]))
+
+
+def _learn(name: str) -> Callable:
+    def answer(*args):
+        from . import learn
+
+        return getattr(learn, name)(*args)
+
+    return answer
+
+
+def _jog(name: str) -> Callable:
+    def answer(*args):
+        from . import jog
+
+        return getattr(jog, name)(*args)
+
+    return answer
+
+
+def _ik_answer(p, l1):
+    from .kinematics import ik
+
+    return ik(p, RCMParams(l1=l1))
+
+
+def _css_answer(*args):
+    from .pipeline import css_to_pixel
+
+    return css_to_pixel(*args)
+
+
+#: For each checker, the package's answer with the exercise's signature (what :func:`adopt` falls back to).
+ANSWERS: dict[str, Callable] = {
+    "check_is_rotation": lambda R: bool(np.allclose(np.asarray(R).T @ R, np.eye(3), atol=1e-9)
+                                        and abs(np.linalg.det(R) - 1) < 1e-9),
+    "check_fk": lambda q, l1: fk(q, RCMParams(l1=l1)),
+    "check_axis_distance": lambda T, c: float(np.linalg.norm(np.cross(np.asarray(c) - T[:3, 3], T[:3, 2]))),
+    "check_ik": _ik_answer,
+    "check_jacobian": lambda q: jacobian(q),
+    "check_pixel_to_camera": lambda u, v, z, K: z * np.linalg.solve(K, [u, v, 1.0]),
+    "check_intrinsics": _intrinsics_answer,
+    "check_linearize_depth": lambda buffer, near, far: float(linearize_depth(buffer, near, far)),
+    "check_css_to_pixel": _css_answer,
+    "check_click_to_world": lambda frame, u, v: frame.pixel_to_world(u, v),
+    "check_plan_click": _plan_answer,
+    "check_settling_time": _settling_answer,
+    "check_pd_gains": lambda m, wn, zeta: tuple(float(g) for g in pd_gains(m, wn, zeta)),
+    "check_encode_joints": _learn("encode_joints"),
+    "check_decode_joints": _learn("decode_joints"),
+    "check_task_error": lambda q, p, l1: float(_learn("task_errors")(q, p, RCMParams(l1=l1))),
+    "check_damped_rate": lambda J, v, lam: _jog("damped_rate")(J, v, np.inf, lam),
+    "check_camera_velocity": _jog("camera_velocity"),
+    "check_dead_zone": _jog("radial_dead_zone"),
+}
+
+
+def adopt(student_fn: Callable, checker: Callable[[Callable], CheckResult]) -> Callable:
+    """The student's function if it passes ``checker``, else the package's answer to the same exercise.
+
+    For the cells below an exercise: ``ik = exercises.adopt(my_ik, exercises.check_ik)`` lets a
+    working answer drive what follows, and a missing or wrong one (the student version's
+    ``raise NotImplementedError``) be replaced, so the notebook still runs to the end. It prints
+    one line saying which it uses and why. The function returned has the exercise's signature
+    (``my_ik(p, l1)``, not :func:`rcm_edu.ik`'s); wrap it where a package call wants another.
+
+    >>> from rcm_edu import ik
+    >>> def my_ik(p, l1):
+    ...     raise NotImplementedError
+    >>> adopted = adopt(my_ik, check_ik)
+    Using rcm_edu's answer to check_ik: your my_ik does not pass yet (400 of 400 cases fail). \
+Fix it, run its checker, then this cell again.
+    >>> bool(np.allclose(adopted([-0.1, 0.0, 0.1], 0.3), ik([-0.1, 0.0, 0.1])))
+    True
+    >>> adopt(ANSWERS["check_ik"], check_ik) is ANSWERS["check_ik"]
+    Using your _ik_answer: it passes check_ik (all 400 cases within 1e-09 m).
+    True
+    """
+    name = getattr(checker, "__name__", "")
+    if name not in ANSWERS or globals().get(name) is not checker:
+        raise InputTypeError(f"adopt: checker must be one of rcm_edu.exercises' check_* functions, "
+                             f"got {describe(checker)}")
+    if not callable(student_fn):
+        raise InputTypeError(f"adopt: student_fn must be a function, got {describe(student_fn)}")
+    result = checker(student_fn)
+    mine = getattr(student_fn, "__name__", "function")
+    if result.ok:
+        print(f"Using your {mine}: it passes {name} (all {result.n_cases} cases within {result.tolerance}).")
+        return student_fn
+    print(f"Using rcm_edu's answer to {name}: your {mine} does not pass yet ({len(result.failures)} of "
+          f"{result.n_cases} cases fail). Fix it, run its checker, then this cell again.")
+    return ANSWERS[name]
+
+
 __all__ = [
+    "ANSWERS",
     "CheckResult",
+    "adopt",
     "check_axis_distance",
     "check_camera_velocity",
     "check_click_to_world",

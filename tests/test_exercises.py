@@ -183,6 +183,106 @@ def test_ik_checker_reports_the_miss_distance():
     assert "the tip lands 0.001 m away" in result.failures[0]
 
 
+def test_axis_distance_rejects_one_component_and_the_distance_to_the_tip():
+    along_x = exercises.check_axis_distance(lambda T, c: abs(float((c - T[:3, 3]) @ T[:3, 0])))
+    # The points lie off the line in every direction about it: frame C's x alone misses nearly all of them.
+    assert len(along_x.failures) >= 0.45 * along_x.n_cases
+    assert all("the offset along frame C's x alone" in f for f in along_x.failures)
+    to_tip = exercises.check_axis_distance(lambda T, c: float(np.linalg.norm(c - T[:3, 3])))
+    assert len(to_tip.failures) == to_tip.n_cases  # every point lies off the tip along the line
+    assert "the distance to the frame's origin (the tip), not to the line" in to_tip.failures[0]
+
+
+def test_axis_distance_by_projection_passes_and_the_remote_centre_is_on_every_line():
+    def by_projection(T, c):  # a valid other route: remove the component along the axis
+        v = np.asarray(c) - T[:3, 3]
+        return float(np.linalg.norm(v - (v @ T[:3, 2]) * T[:3, 2]))
+
+    assert exercises.check_axis_distance(by_projection).ok
+    # Oracle for the checker's remote-centre cases: tip - d * axis is the remote centre (notebook 01's proof).
+    q = np.array([0.7, -1.1, 0.3])
+    T = fk(q)
+    np.testing.assert_allclose(T[:3, 3] - q[2] * T[:3, 2], RCMParams().remote_centre, atol=1e-15)
+
+
+def wrap(angle):
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def other_branch_ik(p, l1):
+    """The branch cos theta2 < 0: theta1 half a turn on, theta2 mirrored about 90 deg. Same tip."""
+    t1, t2, d = right_ik(p, l1)
+    return np.array([wrap(t1 + np.pi), np.pi - t2, d])
+
+
+def negative_d_ik(p, l1):
+    """The branch d < 0: theta1 half a turn on, theta2 and d negated. Same tip."""
+    t1, t2, d = right_ik(p, l1)
+    return np.array([wrap(t1 + np.pi), -t2, -d])
+
+
+@pytest.mark.parametrize(("wrong", "joint", "why"), [
+    (other_branch_ik, "theta2", "cos theta2 < 0: the other branch"),
+    (negative_d_ik, "d", "d < 0: the branch"),
+    (lambda p, l1: right_ik(p, l1) + [2 * np.pi * (right_ik(p, l1)[0] < 0), 0, 0], "theta1", "a whole turn off"),
+], ids=["cos-theta2-negative", "d-negative", "theta1-in-0-to-2pi"])
+def test_ik_on_another_branch_hits_the_tip_and_is_rejected_by_the_limits(wrong, joint, why):
+    p = np.array([-0.12, 0.05, 0.1])
+    # Oracle: the wrong answer really puts the tip on the target (so only the limits can reject it).
+    np.testing.assert_allclose(tip_position(wrong(p, 0.3)), p, atol=1e-15)
+    result = exercises.check_ik(wrong)
+    failing = [f for f in result.failures if "the tip is right, but" in f]
+    assert failing and len(failing) == len(result.failures)
+    assert all(f"{joint} = " in f and why in f for f in failing)
+    if joint == "theta2":  # every answer of that branch: theta2 beyond 90 deg, e.g. 237 deg for -57 deg
+        assert len(failing) == result.n_cases
+        assert all(90 < float(f.split("theta2 = ")[1].split(" deg")[0]) <= 270 for f in failing)
+
+
+def test_ik_by_arcsin_passes():
+    def by_arcsin(p, l1):  # a valid other route to theta2: z - l1 = d sin(theta2), on the branch cos >= 0
+        d = float(np.linalg.norm(np.asarray(p) - [0, 0, l1]))
+        return np.array([np.arctan2(-p[1], -p[0]), np.arcsin((p[2] - l1) / d), d])
+
+    assert exercises.check_ik(by_arcsin).ok
+
+
+def central_difference_jacobian(h):
+    def jac(q):
+        return np.column_stack([(tip_position(q + e) - tip_position(q - e)) / (2 * h) for e in h * np.eye(3)])
+
+    return jac
+
+
+@pytest.mark.parametrize("h", [1e-3, 1e-4, 1e-5, 6e-6, 1e-6, 1e-7])
+def test_jacobian_rejects_central_differences_at_any_step(h):
+    result = exercises.check_jacobian(central_difference_jacobian(h))
+    assert len(result.failures) == result.n_cases
+    assert all("as far as a finite difference does" in f for f in result.failures)
+
+
+def test_jacobian_from_sympy_and_from_the_joint_axes_pass():
+    import sympy as sp
+
+    from rcm_edu import symbolic as S
+
+    # Independent oracle: sympy's derivative of the tip, lambdified.
+    tip = S.tip_expr().subs(S.l1, RCMParams().l1)
+    joints = (S.theta1, S.theta2, S.d)
+    by_sympy = sp.lambdify([joints], tip.jacobian(sp.Matrix(joints)), "numpy")
+    assert exercises.check_jacobian(lambda q: np.array(by_sympy(q), dtype=float)).ok
+
+    def by_axes(q):  # a valid other route: revolute columns z_i x (tip - o_i), the prismatic column the needle axis
+        T = fk(q)
+        tip_, z2 = T[:3, 3], np.array([-np.sin(q[0]), np.cos(q[0]), 0.0])  # motor B's axis: frame B's z
+        return np.column_stack([np.cross([0.0, 0.0, 1.0], tip_), np.cross(z2, tip_ - RCMParams().remote_centre),
+                                T[:3, 2]])
+
+    assert exercises.check_jacobian(by_axes).ok
+    transposed = exercises.check_jacobian(lambda q: jacobian(q).T)
+    assert "the transpose" in transposed.failures[0]
+
+
 # -- notebook 03 --
 
 
@@ -192,19 +292,52 @@ def test_seed_intrinsics_fail_every_case_and_the_report_says_by_how_much():
     # At the seed's own 1280x720, 60 deg: f is 4x too short (277 is the focal length of a 320-px camera).
     first = result.failures[0]
     assert first.startswith("1280x720 px, fov_x 60.0 deg:")
-    assert f"fx off by {focal_length_px(1280, 60.0) - 277:.3g} px" in first and "cx off by 0.5 px" in first
+    assert f"fx off by {focal_length_px(1280, 60.0) - 277:.3g} px" in first
+    assert "(640, 360) = (W/2, H/2)" in first and "0.5 px off per axis" in first
     assert abs(focal_length_px(320, 60.0) - 277) < 0.2
 
 
-def test_the_half_pixel_principal_point_alone_fails_by_half_a_pixel():
-    def centre_at_half_size(width, height, fov_x_deg):
+def intrinsics_with_centre(centre):
+    def intrinsics(width, height, fov_x_deg):
         K = right_intrinsics(width, height, fov_x_deg)
-        K[:2, 2] = width / 2, height / 2
+        K[:2, 2] = centre(width, height)
         return K
 
-    result = exercises.check_intrinsics(centre_at_half_size)
+    return intrinsics
+
+
+def test_the_half_pixel_principal_point_alone_fails_by_half_a_pixel_and_is_named():
+    result = exercises.check_intrinsics(intrinsics_with_centre(lambda w, h: (w / 2, h / 2)))
     assert len(result.failures) == result.n_cases
-    assert all(f.endswith("cx off by 0.5 px, cy off by 0.5 px") for f in result.failures)
+    assert all("principal point" in f and "= (W/2, H/2), the image centre with pixel corners at integers" in f
+               and f.endswith(": 0.5 px off per axis") for f in result.failures)
+    assert not any("fx" in f or "fy" in f for f in result.failures)
+
+
+def test_gazebos_principal_point_is_named_as_gazebos_convention():
+    result = exercises.check_intrinsics(intrinsics_with_centre(lambda w, h: ((w + 1) / 2, (h + 1) / 2)))
+    assert len(result.failures) == result.n_cases
+    first = result.failures[0]
+    assert "(640.5, 360.5) = ((W+1)/2, (H+1)/2), the default of Gazebo's ROS camera plugin" in first
+    assert "OpenCV's ((W-1)/2, (H-1)/2) = (639.5, 359.5): 1 px off per axis" in first
+
+
+def test_a_principal_point_off_on_one_axis_names_that_axis_only():
+    result = exercises.check_intrinsics(intrinsics_with_centre(lambda w, h: ((w + 1) / 2, (h - 1) / 2)))
+    assert all(f.endswith("cx off by 1 px (cx = (W+1)/2, the default of Gazebo's ROS camera plugin "
+                          "(what its camera_info reports))") for f in result.failures)
+    tiny = exercises.check_intrinsics(intrinsics_with_centre(lambda w, h: (w / 2, h / 2 - 1)))
+    assert all("(W/2, H/2 - 1), where PyBullet's TinyRenderer samples" in f for f in tiny.failures)
+
+
+def test_intrinsics_from_the_vertical_field_of_view_pass():
+    # A valid other route: fy from the vertical field of view of the same camera (square pixels).
+    def from_vertical(width, height, fov_x_deg):
+        fov_y = 2 * np.arctan(np.tan(np.radians(fov_x_deg) / 2) * height / width)
+        fy = (height / 2) / np.tan(fov_y / 2)
+        return [[fy, 0.0, (width - 1) / 2], [0.0, fy, (height - 1) / 2], [0.0, 0.0, 1.0]]
+
+    assert exercises.check_intrinsics(from_vertical).ok
 
 
 def test_seed_intrinsics_in_pixel_to_camera_fail_all_but_the_principal_point():
@@ -273,6 +406,34 @@ def test_settling_time_cases_include_overshoot_and_logs_that_never_settle():
     assert any(g < y[0] for _, _, y, g, *_ in cases)
 
 
+def test_first_entry_settling_is_named_and_given_in_ms():
+    result = exercises.check_settling_time(first_entry_settling_time)
+    named = [f for f in result.failures if "that is the first entry into the band" in f]
+    assert len(named) >= 0.5 * len(result.failures)
+    first = result.failures[0]
+    assert " ms, should be " in first and " ms early)" in first  # not "0.202 vs 0.201 s"
+
+
+def test_settling_misreadings_are_named():
+    from rcm_edu.control import settling_time
+
+    def in_ms(t, y, target, band):
+        return 1e3 * settling_time(t, y - target, band * abs(target - y[0]))
+
+    assert all("that is the time in ms; answer in seconds" in f for f in exercises.check_settling_time(in_ms).failures)
+    absolute = exercises.check_settling_time(lambda t, y, target, band: settling_time(t, y - target, band))
+    assert sum("the band taken in the signal's units" in f for f in absolute.failures) >= 10
+
+    def end_of_log(t, y, target, band):  # never inf: the end of the log for a step that never settles
+        time = settling_time(t, y - target, band * abs(target - y[0]))
+        return time if np.isfinite(time) else t[-1] - t[0]
+
+    never = exercises.check_settling_time(end_of_log)
+    assert len(never.failures) == 4 and all("should be inf: the log ends" in f for f in never.failures)
+    late = exercises.check_settling_time(lambda t, y, g, b: settling_time(t, y - g, b * abs(g - y[0])) + 0.0015)
+    assert all("(1.5 ms late); one 1-ms sample is allowed" in f for f in late.failures)
+
+
 def test_wrong_damping_formulas_fail_and_report_the_loop_they_make():
     missing_two = exercises.check_pd_gains(lambda m, wn, zeta: (m * wn**2, zeta * wn * m))
     assert len(missing_two.failures) == missing_two.n_cases
@@ -334,3 +495,34 @@ def test_click_to_world_checker_says_by_how_much():
     result = exercises.check_click_to_world(tip_frame_click_to_world)
     assert len(result.failures) == result.n_cases
     assert "mm off" in result.failures[0]
+
+
+# -- adopt --
+
+
+def test_adopt_keeps_a_passing_answer_and_replaces_a_failing_one(capsys):
+    assert exercises.adopt(right_ik, exercises.check_ik) is right_ik
+    assert capsys.readouterr().out == "Using your right_ik: it passes check_ik (all 400 cases within 1e-09 m).\n"
+    fallback = exercises.adopt(seed_ik, exercises.check_ik)
+    note = capsys.readouterr().out
+    assert fallback is not seed_ik and note.startswith("Using rcm_edu's answer to check_ik: your seed_ik does not pass")
+    p = np.array([0.1, 0.05, 0.12])  # x > 0: where the seed's atan(y/x) is wrong
+    np.testing.assert_allclose(tip_position(fallback(p, 0.3)), p, atol=1e-12)
+
+
+@pytest.mark.parametrize("checker", [c for c, *_ in CASES], ids=[c[0].__name__ for c in CASES])
+def test_the_fallback_of_every_checker_passes_it(checker, capsys):
+    adopted = exercises.adopt(not_implemented, checker)
+    assert "does not pass yet" in capsys.readouterr().out
+    assert checker(adopted).ok
+
+
+def test_every_checker_has_a_fallback_and_adopt_refuses_other_checkers():
+    from rcm_edu.errors import InputTypeError
+
+    assert set(exercises.ANSWERS) == {n for n in exercises.__all__ if n.startswith("check_")}
+    assert {c.__name__ for c, *_ in CASES} == set(exercises.ANSWERS)
+    with pytest.raises(InputTypeError, match="checker must be one of"):
+        exercises.adopt(right_ik, lambda f: exercises.check_ik(f))
+    with pytest.raises(InputTypeError, match="student_fn must be a function"):
+        exercises.adopt(None, exercises.check_ik)
