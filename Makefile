@@ -92,3 +92,35 @@ generate: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(CORE_VENV) build *.egg-info
+
+# --- Grading with nbgrader (issue 16; lead: merge into .PHONY and the targets above) ---------------------------------
+# nbgrader lives in a venv of its own, never in .venv: installed, it turns on its instructor extensions in every
+# Jupyter server of the environment. Its targets put that venv's bin first on PATH (`nbgrader db` and the kernels
+# nbgrader starts are found by name there). COURSE is an nbgrader course directory; grading/ is the template.
+GRADE_VENV := .venv-grade
+COURSE ?= grading
+ASSIGNMENT ?= rcm_sample
+NBGRADER := cd $(COURSE) && PATH="$(abspath $(GRADE_VENV))/bin:$$PATH" nbgrader
+
+.PHONY: grade-venv release autograde test-grading
+
+$(GRADE_VENV)/.installed: pyproject.toml constraints.txt
+	test -x $(GRADE_VENV)/bin/python || $(PYTHON) -m venv $(GRADE_VENV)
+	$(GRADE_VENV)/bin/python -m pip install --quiet pip==26.3
+	$(GRADE_VENV)/bin/python -m pip install --quiet -c constraints.txt -e ".[grade]"
+	touch $@
+
+grade-venv: $(GRADE_VENV)/.installed
+
+# The student release of $(ASSIGNMENT) in $(COURSE)/release/ (answers and hidden tests removed, points kept).
+release: $(GRADE_VENV)/.installed
+	$(NBGRADER) generate_assignment $(ASSIGNMENT) --force
+
+# Grade $(COURSE)/submitted/*/$(ASSIGNMENT)/ into autograded/ and gradebook.db, then print each student's marks.
+autograde: $(GRADE_VENV)/.installed
+	$(NBGRADER) autograde $(ASSIGNMENT) --force
+	$(GRADE_VENV)/bin/python grading/scores.py $(COURSE) $(ASSIGNMENT)
+
+# The round trip from a fresh course directory: release, four sample submissions, autograde, the marks (about 40 s).
+test-grading: $(STAMP) $(GRADE_VENV)/.installed
+	RCM_EDU_GRADE_VENV=$(GRADE_VENV) $(BIN)/python -m pytest tests/test_grading.py -m slow
