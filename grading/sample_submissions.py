@@ -3,10 +3,11 @@
     python grading/sample_submissions.py COURSE_DIR
 
 COURSE_DIR holds nbgrader_config.py, source/rcm_sample/ and (after ``nbgrader generate_assignment rcm_sample``)
-release/rcm_sample/. This writes ``submitted/<student>/rcm_sample/rcm_sample.ipynb`` for four students:
+release/rcm_sample/. This writes ``submitted/<student>/rcm_sample/rcm_sample.ipynb`` for five students:
 
 - ``right``: the instructor's answers, taken from source/ (the lines between the solution markers);
 - ``seed``: the seed's formulas, as the seed prints them (its A_B T, ``atan(y/x)``, ``f = 277`` and (640, 360));
+- ``borrowed``: answers that call rcm_edu's own functions (right on every case, not the student's work);
 - ``blank``: the release as handed out, nothing answered;
 - ``tampered``: the seed's answers with every test cell emptied (``nbgrader autograde`` grades its own copy of the
   test cells, so this scores what ``seed`` scores).
@@ -40,6 +41,15 @@ SEED_ANSWERS = {
 }
 
 
+#: Answers that hand the work to the package: the checkers pass them, the graded hidden tests do not.
+BORROWED_ANSWERS = {
+    "my_fk": "def my_fk(q, l1):\n    return fk(q, RCMParams(l1=l1))",
+    "my_ik": "from rcm_edu import ik\n\n\ndef my_ik(p, l1):\n    return ik(p, RCMParams(l1=l1))",
+    "my_intrinsics": "from rcm_edu import CameraSpec, PinholeCamera\n\n\ndef my_intrinsics(width, height, fov_x_deg):\n"
+                     "    return PinholeCamera.from_spec(CameraSpec(width, height, fov_x_deg)).K",
+}
+
+
 def _nbgrader(cell: dict) -> dict:
     return cell.get("metadata", {}).get("nbgrader", {})
 
@@ -70,13 +80,14 @@ def submission(release: dict, answers: dict[str, str], empty_tests: bool = False
 
 
 def write_samples(course: Path) -> dict[str, Path]:
-    """Write the four sample submissions into ``course/submitted``; return each student's notebook path."""
+    """Write the five sample submissions into ``course/submitted``; return each student's notebook path."""
     name = f"{ASSIGNMENT}.ipynb"
     source = json.loads((course / "source" / ASSIGNMENT / name).read_text(encoding="utf-8"))
     release = json.loads((course / "release" / ASSIGNMENT / name).read_text(encoding="utf-8"))
     notebooks = {
         "right": submission(release, instructor_answers(source)),
         "seed": submission(release, SEED_ANSWERS),
+        "borrowed": submission(release, BORROWED_ANSWERS),
         "blank": release,
         "tampered": submission(release, SEED_ANSWERS, empty_tests=True),
     }

@@ -8,8 +8,12 @@ version of a notebook) is reported, not re-raised, so the rest of the notebook s
 
 from __future__ import annotations
 
+import contextlib
+import dis
+import types
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -20,6 +24,7 @@ from .kinematics import fk, jacobian, tip_position
 from .params import JOINT_NAMES, CameraSpec, RCMParams
 from .validation import describe
 
+_PACKAGE_DIR = Path(__file__).resolve().parent
 #: How many failing cases a report lists before it summarises the rest.
 SHOWN_FAILURES = 5
 
@@ -1106,6 +1111,59 @@ Fix it, run its checker, then this cell again.
     return ANSWERS[name]
 
 
+def _from_package(obj) -> bool:
+    """Whether ``obj`` is one of rcm_edu's modules, functions or classes (the parameters' dataclasses apart)."""
+    if isinstance(obj, types.ModuleType):
+        return obj.__name__.split(".")[0] == "rcm_edu"
+    if isinstance(obj, type):
+        return obj.__module__.split(".")[0] == "rcm_edu" and obj not in (RCMParams, CameraSpec)
+    code = getattr(obj, "__code__", None) if isinstance(obj, types.FunctionType) else None
+    return code is not None and Path(code.co_filename).resolve().is_relative_to(_PACKAGE_DIR)
+
+
+def package_functions_used(student_fn: Callable) -> tuple[str, ...]:
+    """The names by which ``student_fn`` reaches rcm_edu's functions, classes or modules: its globals, closure and
+    defaults, and what it imports (the parameters, ``RCMParams`` and ``CameraSpec``, are data any answer may use).
+
+    A checker passes ``lambda p, l1: rcm_edu.ik(p)``: fine for practice, not for a grade. A graded test cell
+    asserts that this is empty, so the answer is the student's own (the functions it defines inside are searched too).
+    It reads what the function refers to, not what it runs: a determined student can hide a call (``getattr``,
+    ``eval``), which a reader of the answer sees.
+
+    >>> from rcm_edu import ik
+    >>> package_functions_used(lambda p, l1: ik(p)), package_functions_used(lambda p, l1: np.hypot(p[0], p[1]))
+    (('ik',), ())
+    """
+    if not callable(student_fn):
+        raise InputTypeError(f"package_functions_used: student_fn must be a function, got {describe(student_fn)}")
+    fn = getattr(student_fn, "__func__", student_fn)
+    if _from_package(fn):
+        return (getattr(fn, "__name__", repr(fn)),)
+    code = getattr(fn, "__code__", None)
+    if code is None:
+        return ()
+    found = set()
+    globs = getattr(fn, "__globals__", {})
+
+    def visit(code):
+        for name in code.co_names:
+            if name in globs and _from_package(globs[name]):
+                found.add(name)
+        found.update(i.argval for i in dis.get_instructions(code)  # an import inside the function
+                     if i.opname == "IMPORT_NAME" and str(i.argval).split(".")[0] == "rcm_edu")
+        for const in code.co_consts:
+            if isinstance(const, types.CodeType):
+                visit(const)
+
+    visit(code)
+    for name, cell in zip(code.co_freevars, fn.__closure__ or (), strict=False):
+        with contextlib.suppress(ValueError):  # a cell not yet filled holds nothing
+            if _from_package(cell.cell_contents):
+                found.add(name)
+    found.update(getattr(d, "__name__", repr(d)) for d in (fn.__defaults__ or ()) if _from_package(d))
+    return tuple(sorted(found))
+
+
 __all__ = [
     "ANSWERS",
     "CheckResult",
@@ -1129,4 +1187,5 @@ __all__ = [
     "check_plan_click",
     "check_settling_time",
     "check_task_error",
+    "package_functions_used",
 ]

@@ -526,3 +526,43 @@ def test_every_checker_has_a_fallback_and_adopt_refuses_other_checkers():
         exercises.adopt(right_ik, lambda f: exercises.check_ik(f))
     with pytest.raises(InputTypeError, match="student_fn must be a function"):
         exercises.adopt(None, exercises.check_ik)
+
+
+# -- package_functions_used --
+
+
+def test_package_functions_used_finds_the_package_behind_an_answer():
+    import rcm_edu
+
+    assert exercises.package_functions_used(right_ik) == ()
+    assert exercises.package_functions_used(seed_ik) == ()
+    assert exercises.package_functions_used(lambda p, l1: ik(p)) == ("ik",)
+    assert "rcm_edu" in exercises.package_functions_used(lambda p, l1: rcm_edu.ik(p))
+
+    def imports_inside(p, l1):
+        from rcm_edu.kinematics import ik as solve
+
+        return solve(p)
+
+    assert "rcm_edu.kinematics" in exercises.package_functions_used(imports_inside)
+
+    def nested(p, l1):
+        def helper(x):
+            return tip_position(x)
+        return helper(p)
+
+    borrowed = ik
+
+    def from_closure(p, l1):
+        return borrowed(p)
+
+    assert exercises.package_functions_used(nested) == ("tip_position",)
+    assert exercises.package_functions_used(from_closure) == ("borrowed",)
+    assert exercises.package_functions_used(lambda p, l1, f=fk: f(p)) == ("fk",)
+    assert exercises.package_functions_used(ik) == ("ik",)
+    # The parameters are data an answer may build (RCMParams(l1=l1)); the package's other classes hold answers.
+    assert exercises.package_functions_used(lambda p, l1: RCMParams(l1=l1).l1) == ()
+    from rcm_edu import CameraSpec, PinholeCamera
+
+    assert exercises.package_functions_used(lambda w, h, fov: PinholeCamera.from_spec(CameraSpec(w, h, fov)).K) == \
+        ("PinholeCamera",)

@@ -29,6 +29,8 @@ EXPECTED = {
              "test_K_shape": 1, "test_K_focal": 0, "test_K_centre": 0, "test_K_cameras": 0},
 }
 EXPECTED["blank"] = dict.fromkeys(EXPECTED["right"], 0)
+# The package's own functions as answers: every visible case passes, the hidden "your own answer" checks do not.
+EXPECTED["borrowed"] = {**EXPECTED["right"], "test_fk_pose": 0, "test_ik_all": 0, "test_K_cameras": 0}
 EXPECTED["tampered"] = EXPECTED["seed"]  # the test cells emptied: nbgrader grades with its own copy
 
 pytestmark = [
@@ -118,3 +120,12 @@ def test_the_seeds_failures_carry_the_checkers_reports(course):
     assert "FAIL check_ik: 184 of 400 cases fail" in errors["test_ik_all"]
     assert "(640, 360) = (W/2, H/2)" in errors["test_K_centre"]
     assert set(errors) == {name for name, points in EXPECTED["seed"].items() if points == 0}
+
+
+def test_borrowed_answers_fail_only_on_the_check_that_the_answer_is_the_students(course):
+    graded = cells(course["root"] / "autograded" / "borrowed" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb")
+    errors = {c["metadata"]["nbgrader"]["grade_id"]: o["evalue"] for c in graded if c["cell_type"] == "code"
+              for o in c.get("outputs", []) if o["output_type"] == "error"}
+    assert errors == {"test_fk_pose": "my_fk calls rcm_edu's ('fk',): write the matrices yourself",
+                      "test_ik_all": "my_ik calls rcm_edu's ('ik',): solve for the joints yourself",
+                      "test_K_cameras": "my_intrinsics calls rcm_edu's ('PinholeCamera',): derive K yourself"}
