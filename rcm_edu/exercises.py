@@ -2,8 +2,14 @@
 
 Each ``check_*`` function takes the student's function, runs it on many cases (seeded, so the
 report is the same every time) and returns a :class:`CheckResult` whose message lists the cases
-that fail and by how much. A function that raises (``NotImplementedError`` in the student
-version of a notebook) is reported, not re-raised, so the rest of the notebook still runs.
+that fail and by how much, naming the mistake when it recognises one (the other IK branch, a finite
+difference, Gazebo's principal point, the first entry into the band, ...). A function that raises
+(``NotImplementedError`` in the student version of a notebook) is reported, not re-raised, so the
+rest of the notebook still runs.
+
+:func:`adopt` lets the cells after an exercise use the student's function once it passes (the
+package's answer, :data:`ANSWERS`, until then); :func:`package_functions_used` tells a graded test
+whether an answer is the student's own or hands the work to rcm_edu (``grading/``, ``docs/instructor.md``).
 """
 
 from __future__ import annotations
