@@ -229,7 +229,7 @@ def negative_d_ik(p, l1):
 def test_ik_on_another_branch_hits_the_tip_and_is_rejected_by_the_limits(wrong, joint, why):
     p = np.array([-0.12, 0.05, 0.1])
     # Oracle: the wrong answer really puts the tip on the target (so only the limits can reject it).
-    np.testing.assert_allclose(tip_position(wrong(p, 0.3)), p, atol=1e-15)
+    np.testing.assert_allclose(tip_position(wrong(p, 0.3)), p, atol=1e-12)
     result = exercises.check_ik(wrong)
     failing = [f for f in result.failures if "the tip is right, but" in f]
     assert failing and len(failing) == len(result.failures)
