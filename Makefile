@@ -12,7 +12,8 @@ PORT ?= 8888
 AS_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root)
 LAB := $(BIN)/jupyter lab --ip=127.0.0.1 --port=$(PORT) --ServerApp.root_dir=. $(AS_ROOT)
 
-.PHONY: install lab lab-student test test-core test-slow test-numerics bench bench-readme app demo generate student clean
+.PHONY: install lab lab-student test test-core test-slow test-numerics bench bench-readme app demo generate student clean \
+  grade-venv release autograde test-grading
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(v != "3.11" and \
@@ -44,6 +45,8 @@ test: $(STAMP)
 # running the floor's doctests and the tests that need nothing more. CORE_MODULES is tests/test_structure.py's FLOOR
 # (a module NAME.py or a package NAME, below rcm_edu/).
 CORE_VENV := .venv-core
+# nbgrader's venv (see "Grading" below): made before the slow tests, which run the grading round trip.
+GRADE_VENV := .venv-grade
 CORE_MODULES := errors.py validation.py params.py _generated.py symbolic.py kinematics.py camera.py frame.py frustum.py \
   scene.py linkage.py robot.py control query.py
 CORE_TESTS := tests/test_kinematics.py tests/test_symbolic.py tests/test_params.py tests/test_linkage.py \
@@ -59,7 +62,7 @@ test-core: $(CORE_VENV)/.installed
 	  $(addprefix rcm_edu/,$(CORE_MODULES)) $(CORE_TESTS)
 
 # What is slow: real browsers against JupyterLab and Voila, real servers probed over loopback.
-test-slow: $(STAMP) $(LAB_SETTINGS)
+test-slow: $(STAMP) $(LAB_SETTINGS) $(GRADE_VENV)/.installed
 	$(BIN)/python -m pytest -m slow
 
 # The notebooks again under nbval, on other numeric code paths (numpy without its AVX2/AVX-512 loops, a lower
@@ -91,18 +94,15 @@ generate: $(STAMP)
 	$(BIN)/python -m rcm_edu.symbolic
 
 clean:
-	rm -rf $(VENV) $(CORE_VENV) build *.egg-info
+	rm -rf $(VENV) $(CORE_VENV) $(GRADE_VENV) build *.egg-info
 
-# --- Grading with nbgrader (issue 16; lead: merge into .PHONY and the targets above) ---------------------------------
+# --- Grading with nbgrader ------------------------------------------------------------------------------------------
 # nbgrader lives in a venv of its own, never in .venv: installed, it turns on its instructor extensions in every
 # Jupyter server of the environment. Its targets put that venv's bin first on PATH (`nbgrader db` and the kernels
 # nbgrader starts are found by name there). COURSE is an nbgrader course directory; grading/ is the template.
-GRADE_VENV := .venv-grade
 COURSE ?= grading
 ASSIGNMENT ?= rcm_sample
 NBGRADER := cd $(COURSE) && PATH="$(abspath $(GRADE_VENV))/bin:$$PATH" nbgrader
-
-.PHONY: grade-venv release autograde test-grading
 
 $(GRADE_VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(GRADE_VENV)/bin/python || $(PYTHON) -m venv $(GRADE_VENV)

@@ -33,11 +33,17 @@ EXPECTED["blank"] = dict.fromkeys(EXPECTED["right"], 0)
 EXPECTED["borrowed"] = {**EXPECTED["right"], "test_fk_pose": 0, "test_ik_all": 0, "test_K_cameras": 0}
 EXPECTED["tampered"] = EXPECTED["seed"]  # the test cells emptied: nbgrader grades with its own copy
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(not (GRADE_VENV / "bin" / "nbgrader").exists(),
-                       reason=f"no nbgrader in {GRADE_VENV}: `make test-grading` makes .venv-grade and runs this"),
-]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module", autouse=True)
+def nbgrader_installed():
+    """Skip without nbgrader's venv (``make test-slow`` and ``make test-grading`` make it); under CI (CI=true) fail."""
+    if not (GRADE_VENV / "bin" / "nbgrader").exists():
+        message = f"no nbgrader in {GRADE_VENV}: `make test-grading` makes .venv-grade and runs this"
+        if os.environ.get("CI") == "true":
+            pytest.fail(message)
+        pytest.skip(message)
 
 
 def run(args, course: Path, env: dict, timeout: float = 300) -> str:
