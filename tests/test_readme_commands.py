@@ -32,7 +32,9 @@ README = ROOT / "README.md"
 #: second writes the README's table: run by hand before a release); `make generate` rewrites rcm_edu/_generated.py,
 #: which tests/test_symbolic.py checks is exactly what the sympy model prints.
 RUN_ELSEWHERE = {"make test", "make test-slow", "make test-numerics", "make test-core", "make bench",
-                 "make bench-readme", "make generate"}
+                 "make bench-readme", "make generate",
+                 # nbgrader's: tests/test_grading.py runs the same commands on a fresh course directory
+                 "make release", "make autograde", "make grade-venv", "make test-grading"}
 SERVER_START_S = 90
 
 
