@@ -48,7 +48,7 @@ CORE_VENV := .venv-core
 # nbgrader's venv (see "Grading" below): made before the slow tests, which run the grading round trip.
 GRADE_VENV := .venv-grade
 CORE_MODULES := errors.py validation.py params.py _generated.py symbolic.py kinematics.py camera.py frame.py frustum.py \
-  scene.py linkage.py robot.py control query.py
+  scene.py linkage.py robot.py control query.py imperfect.py
 CORE_TESTS := tests/test_kinematics.py tests/test_symbolic.py tests/test_params.py tests/test_linkage.py \
   tests/test_structure.py
 

@@ -125,8 +125,25 @@ def test_only_checker_calls_use_what_an_answer_defines(path):
         for later in sources[i + 1:]:
             used = {n.id for n in ast.walk(ast.parse(later)) if isinstance(n, ast.Name)} & defined
             if used:
-                assert "exercises.check_" in later and "\n" not in later.strip().split("exercises.check_")[1], (
+                assert is_checker_call(later), (
                     f"{path.name}: a cell other than the checker call uses {sorted(used)}:\n{later}")
+
+
+def is_checker_call(source: str) -> bool:
+    r"""Whether a cell is imports, then one call of a checker (``module.check_something(...)``).
+
+    >>> is_checker_call("import rcm_edu\nexercises.check_ik(my_ik)"), is_checker_call("cal.check_pivot(f)")
+    (True, True)
+    >>> is_checker_call("exercises.check_ik(my_ik)\nq = my_ik(p)"), is_checker_call("my_ik(p)")
+    (False, False)
+    """
+    *before, last = ast.parse(source).body or [None]
+    if not all(isinstance(s, (ast.Import, ast.ImportFrom)) for s in before):
+        return False
+    if not isinstance(last, ast.Expr) or not isinstance(last.value, ast.Call):
+        return False
+    func = last.value.func
+    return isinstance(func, ast.Attribute) and func.attr.startswith("check_")
 
 
 def test_solution_markers_with_trailing_spaces_or_crlf_are_stripped_too():

@@ -40,7 +40,7 @@ REPEATED_BLOCKS: dict[str, int] = {}
 #: The pure-maths floor: modules of rcm_edu that import no simulator, viewer or widget (CONTRIBUTING.md). A package
 #: named here (rcm_edu/NAME/) brings all its modules.
 FLOOR = ("errors", "validation", "params", "_generated", "symbolic", "kinematics", "camera", "frame", "frustum",
-         "scene", "linkage", "robot", "control", "query")
+         "scene", "linkage", "robot", "control", "query", "imperfect")
 #: The third-party packages the floor may import: pyproject's ``[project] dependencies``.
 FLOOR_DEPENDENCIES = {"numpy", "sympy"}
 #: What importing the floor must not load (the simulator, the viewer, the widgets and the other extras).
