@@ -496,8 +496,8 @@ class ClickView:
         """Between physics chunks: the 3-D view follows the needle, and the camera shows a live preview once
         ``clock()`` (the runner's wall clock, s) has reached :data:`LIVE_PERIOD` after the start of the last one.
 
-        A preview that took longer than the period (a busy machine) waits half as long again after its end, so
-        the physics keeps at least a third of the wall time: frames are dropped, the motion is not slowed. The preview
+        A preview that took longer than the period (a busy machine) waits a quarter as long again after its end,
+        so the physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed. The preview
         is not the session's frame: clicks are refused while the needle moves, and the full-size frame is
         rendered at rest (``on_finish``).
         """
@@ -511,7 +511,7 @@ class ClickView:
         self.image.value = jpeg(_picture(self.session.sim.render(self.preview_camera()), self.mode.value,
                                          self.session.sim, self.marker))
         took = clock() - start
-        self._next_live = start + max(LIVE_PERIOD, 1.5 * took)
+        self._next_live = start + max(LIVE_PERIOD, 1.25 * took)
 
     def preview_camera(self) -> PinholeCamera:
         """The live preview's camera: the sim's, scaled to :data:`LIVE_WIDTH` px wide (never enlarged)."""

@@ -364,9 +364,9 @@ def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_
 
 
 def test_a_render_slower_than_the_live_period_still_leaves_the_physics_that_long_between_two_renders():
-    """Each render takes 0.5 s of the virtual clock (a busy machine): the next preview waits half as long again
-    after its end, so previews start at least 0.75 s apart and the physics keeps a third of the wall time, not one
-    preview per chunk."""
+    """Each render takes 0.5 s of the virtual clock (a busy machine): the next preview waits a quarter as long
+    again after its end, so previews start at least 0.625 s apart and the physics keeps a fifth of the wall time,
+    not one preview per chunk."""
     loop = VirtualClockLoop()
     with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True) as app:
         render = app.sim.render
@@ -388,7 +388,7 @@ def test_a_render_slower_than_the_live_period_still_leaves_the_physics_that_long
         chunks = sum(math.ceil(len(m.response.t) / CHUNK_STEPS) for m in result.moves)
         moving = starts[:-1]  # the last is the final view
         assert 2 <= len(moving) < chunks / 3
-        assert (np.diff(moving) >= 1.5 * 0.5 - 1e-9).all()
+        assert (np.diff(moving) >= 1.25 * 0.5 - 1e-9).all()
 
 
 def test_closing_the_app_during_a_motion_stops_it_cleanly_and_closes_its_widgets_and_teleop():
