@@ -206,23 +206,24 @@ class ClickApp:
             self.viewer.show(self.frame.q)
         return self.frame
 
-    def look_from_home(self) -> Frame:
+    def look_from_home(self) -> ClickResult:
         """Show the frame the camera would see from ``params.home``, the needle staying where it rests.
 
         The robot is put at home for one render and back at once, its joint positions and velocities
         restored exactly (no physics step runs in between), so nothing moves. The frame becomes
         :attr:`frame`: the next click is read from it (its depth, intrinsics and camera pose) and the
         needle goes from where it is to the clicked point. :meth:`refresh` (or any motion) returns to
-        the live view. Refused, with a message, while the needle moves.
+        the live view. Returns a :class:`~rcm_edu.pipeline.ClickResult` saying what the image shows;
+        ``ok=False`` (and nothing changes) while the needle moves.
         """
         self._check_open("look_from_home")
-        if self._refused_while_moving("look from home"):
+        refused = self._refusal_while_moving("look from home")
+        if refused is not None:
             self.view.set_home_view(False)
-            return self.frame
+            return refused
         self.view.show(render_from(self.sim, self.sim.params.home), home_view=True)
-        self.view.set_message("the image shows the view from the home pose (the needle has not moved): "
-                          "click any target in it")
-        return self.frame
+        return self._done("the image shows the view from the home pose (the needle has not moved): click any "
+                          "target in it")
 
     def click(self, u, v) -> ClickResult:
         """Click image pixel ``(u, v)`` of :attr:`frame` and return when the move has ended.
@@ -266,13 +267,17 @@ class ClickApp:
         self._check_open("home")
         return self.session.home(wait=True)
 
-    def new_targets(self, seed: int | None = None) -> None:
-        """Rebuild the world with the scene of ``seed`` (default: the next seed), the robot where it is."""
+    def new_targets(self, seed: int | None = None) -> ClickResult:
+        """Rebuild the world with the scene of ``seed`` (default: the next seed), the robot where it is.
+
+        Returns a :class:`~rcm_edu.pipeline.ClickResult` naming the new targets; ``ok=False`` (and nothing
+        changes) while the needle moves."""
         self._check_open("new_targets")
         if seed is not None:
             seed = integer(seed, "seed", "ClickApp.new_targets")
-        if self._refused_while_moving("new targets"):
-            return
+        refused = self._refusal_while_moving("new targets")
+        if refused is not None:
+            return refused
         self.seed = self.seed + 1 if seed is None else seed
         old = self.session.new_scene(self.seed)
         if self._own_sim:
@@ -285,21 +290,23 @@ class ClickApp:
             self.viewer.clear_trail()
         self.refresh()
         names = ", ".join(t.name for t in self.sim.scene.targets)
-        self.view.set_message(f"new targets (scene seed {self.seed}): {names}")
+        return self._done(f"new targets (scene seed {self.seed}): {names}")
 
-    def set_resolution(self, width: int, height: int) -> None:
+    def set_resolution(self, width: int, height: int) -> ClickResult:
         """Render at ``width`` x ``height`` pixels from now on (same field of view); shows a new frame.
 
         The size is checked (:func:`rcm_edu.validation.check_image_size`) before anything is rendered.
+        Returns a :class:`~rcm_edu.pipeline.ClickResult`; ``ok=False`` (and nothing changes) while the needle moves.
         """
         self._check_open("set_resolution")
         check_image_size(width, height, "ClickApp.set_resolution")
-        if self._refused_while_moving("resolution"):
-            return
+        refused = self._refusal_while_moving("resolution")
+        if refused is not None:
+            return refused
         cam = self.sim.camera
         self.sim.camera = PinholeCamera.from_spec(CameraSpec(width, height, cam.fov_x_deg, cam.near, cam.far))
         self.refresh()
-        self.view.set_message(f"camera at {width}x{height} px, f = {self.sim.camera.fx:.1f} px")
+        return self._done(f"camera at {width}x{height} px, f = {self.sim.camera.fx:.1f} px")
 
     def add_panel(self, panel) -> None:
         """Show ``panel.panel`` (a widget) below the app and close ``panel`` with the app.
@@ -349,11 +356,16 @@ class ClickApp:
         except InputError as exc:  # in the UI a malformed click is refused like any other, the robot where it is
             return self.session.record(self.session.refused(str(exc).removeprefix("plan_click: ")))
 
-    def _refused_while_moving(self, what: str) -> bool:
-        """Whether the needle moves, so that ``what`` is refused (the status says so)."""
-        if self.busy:
-            self.view.set_message(f"{what}: refused, the needle is moving; try again once it has stopped")
-        return self.busy
+    def _refusal_while_moving(self, what: str) -> ClickResult | None:
+        """The refusal of ``what`` while the needle moves (the status shows it); None while it rests."""
+        if not self.busy:
+            return None
+        return self._done(f"{what}: refused, the needle is moving; try again once it has stopped", ok=False)
+
+    def _done(self, message: str, ok: bool = True) -> ClickResult:
+        """What a request other than a click did (or why it was refused): the status shows ``message``."""
+        self.view.set_message(message)
+        return ClickResult(ok, message)
 
     def _check_open(self, method: str) -> None:
         if self._closed:
@@ -497,9 +509,9 @@ class ClickView:
         ``clock()`` (the runner's wall clock, s) has reached :data:`LIVE_PERIOD` after the start of the last one.
 
         A preview that took longer than the period (a busy machine) waits a quarter as long again after its end,
-        so the physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed. The preview
-        is not the session's frame: clicks are refused while the needle moves, and the full-size frame is
-        rendered at rest (``on_finish``).
+        so the physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed.
+        The preview is not the session's frame: clicks are refused while the needle moves, and the full-size
+        frame is rendered at rest (``on_finish``).
         """
         if not self.app.live:
             return

@@ -582,3 +582,28 @@ def test_the_live_preview_sees_what_the_full_frame_sees_at_a_quarter_of_the_pixe
         u, v = centre_pixel(app.frame, app.sim.target_ids[0])
         us, vs = np.rint((np.array([u, v]) + 0.5) * s - 0.5).astype(int)
         assert preview.seg[vs, us] == app.frame.seg[int(round(v)), int(round(u))]
+
+
+def test_requests_other_than_clicks_while_the_needle_moves_are_refused_as_results_and_change_nothing():
+    """new targets, a new resolution and look from home, asked while a click's motion runs: each returns a
+    ClickResult with ok=False saying why (never None, never only a status text), and the world, the camera and
+    the frame on screen stay as they were; at rest the same requests succeed with ok=True."""
+    loop = VirtualClockLoop()
+    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=False) as app:
+        frame, camera, seed = app.frame, app.sim.camera, app.seed
+        u, v = centre_pixel(frame, app.sim.target_ids[0])
+
+        async def scenario():
+            task = app.handle_event(click_event(u, v, frame.camera))
+            await asyncio.sleep(0.1)
+            answers = [app.new_targets(), app.set_resolution(320, 180), app.look_from_home()]
+            return answers, await task
+
+        answers, result = loop.run_scenario(scenario())
+        assert result.ok, result.message
+        for answer in answers:
+            assert not answer.ok and "refused, the needle is moving" in answer.message, answer
+        assert app.seed == seed and app.sim.camera is camera and not app.view.home_view
+        assert app.set_resolution(320, 180).ok and app.frame.camera.width == 320
+        assert app.look_from_home().ok and app.view.home_view
+        assert app.new_targets().ok and app.seed == seed + 1
