@@ -22,7 +22,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from browser import free_port
+from browser import free_port, wait_for_http
 
 pytestmark = pytest.mark.slow  # servers and whole commands: `make test-slow`
 
@@ -130,6 +130,7 @@ def test_make_lab_serves_the_course_on_loopback_with_a_token_and_opens_its_folde
         assert served == port, f"asked for port {port}, JupyterLab serves {served} (the port was taken meanwhile?)"
         assert path == f"/lab/tree/{folder}", f"the printed URL opens {path}"
         base = f"http://127.0.0.1:{port}"
+        wait_for_http(base)  # Jupyter Server prints its URL before its IOLoop binds the port (jupyter_server 2.21)
         status, final, _ = get(f"{base}/?token={token}")
         assert status == 200 and final.split("?")[0] == f"{base}/lab/tree/{folder}", final
         status, _, body = get(f"{base}/api/contents/{folder}?token={token}")
