@@ -9,12 +9,12 @@ import asyncio
 import html
 import io
 import math
-import selectors
 from pathlib import Path
 
 import numpy as np
 import pybullet
 import pytest
+from clock import VirtualClockLoop
 from oracles import exact_points, ray_hits
 from PIL import Image
 
@@ -274,34 +274,6 @@ def test_a_click_whose_insertion_line_is_blocked_is_refused():
 
 
 # --- the page stays live while the needle moves ----------------------------------------------------------
-
-
-class VirtualClockLoop(asyncio.SelectorEventLoop):
-    """An asyncio loop on a virtual wall clock (:meth:`time`, s): waiting for a timer takes no real time, so a
-    motion paced to real time runs as fast as the machine goes and what happens when is deterministic."""
-
-    def __init__(self):
-        self.now = 0.0
-        loop = self
-
-        class Selector(selectors.DefaultSelector):
-            def select(self, timeout=None):
-                if timeout is None:
-                    raise RuntimeError("the scenario waits for nothing scheduled: it would never end")
-                loop.now += max(timeout, 0.0)  # idle until the next timer: jump to it
-                return super().select(0)
-
-        super().__init__(Selector())
-
-    def time(self) -> float:
-        return self.now
-
-    def run_scenario(self, scenario, timeout: float = 120.0):
-        """Run the coroutine ``scenario`` (at most ``timeout`` virtual s), close the loop; what it returned."""
-        try:
-            return self.run_until_complete(asyncio.wait_for(scenario, timeout=timeout))
-        finally:
-            self.close()
 
 
 def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_and_the_view_follows_the_needle():

@@ -22,6 +22,7 @@ from rcm_edu import (
 )
 from rcm_edu.errors import SimClosedError
 from rcm_edu.frustum import projection_matrix
+from rcm_edu.motion import run_to_end
 from rcm_edu.scene import Box
 
 P = RCMParams()
@@ -321,12 +322,6 @@ def test_close_also_disconnects_the_controllers_model_and_acceleration_limits_fo
     assert not pybullet.isConnected(physicsClientId=model_client)
 
 
-def sim_run_to_end(steps):
-    """Run a generator of ``move_tip_steps`` to its end."""
-    for _ in steps:
-        pass
-
-
 @pytest.mark.parametrize("controller", ["computed torque", "PD + gravity", "PyBullet position"])
 def test_two_identical_moves_from_the_same_state_log_the_same_motion(controller):
     """No command outlives its motion: PyBullet would add a torque sent after the last step to the next
@@ -341,7 +336,7 @@ def test_two_identical_moves_from_the_same_state_log_the_same_motion(controller)
         for away, chunks in (([-0.1, 0.12, 0.05], None), ([0.1, -0.08, 0.12], 3)):  # different motions before
             steps = sim.move_tip_steps(away, controller=ctl, chunk=50)
             if chunks is None:
-                sim_run_to_end(steps)
+                run_to_end(steps)
             else:  # stopped mid-way, as a closed app does: the step in progress leaves nothing behind either
                 for _ in range(chunks):
                     next(steps)
@@ -531,17 +526,8 @@ def test_a_controller_written_here_moves_the_tip_through_move_tip_to_and_the_joi
     result = sim.move_tip_to(target, controller=mine, hold=0.6)
     assert result.response.controller == "my computed torque" and mine.resets == 1
     assert np.linalg.norm(sim.tip_position() - target) < 1e-3  # PyBullet's tip link, not the log
-    moves = _finish(sim.move_joints_steps([[0.3, -0.9, 0.25], [0.1, -1.0, 0.2]], controller=mine, hold=0.6))
+    moves = run_to_end(sim.move_joints_steps([[0.3, -0.9, 0.25], [0.1, -1.0, 0.2]], controller=mine, hold=0.6))
     assert mine.resets == 3 and all(np.linalg.norm(m.tip - m.target) < 1e-3 for m in moves)
-
-
-def _finish(steps):
-    """The return value of a motion generator run to its end."""
-    while True:
-        try:
-            next(steps)
-        except StopIteration as stop:
-            return stop.value
 
 
 def test_the_models_fast_check_still_refuses_a_nan_or_an_infinity_in_a_float_array():

@@ -8,12 +8,12 @@ and camera link frames (the URDF, not the Jacobian), the pinhole projection of
 
 import asyncio
 import math
-import selectors
 import types
 
 import numpy as np
 import pybullet
 import pytest
+from clock import VirtualClockLoop
 from ipywidgets.widgets.widget_controller import Axis, Button
 from oracles import arc_about_the_z_axis, ray_hits
 
@@ -64,37 +64,6 @@ def loop_tips(teleop, steps):
         teleop.step()
         tips.append(teleop.sim.tip_position())
     return np.array(tips)
-
-
-class VirtualClockLoop(asyncio.SelectorEventLoop):
-    """An asyncio loop on a virtual wall clock (:attr:`now`, s): waiting for a timer takes no real time, and
-    code that should take wall time (a slow render) advances :attr:`now` itself."""
-
-    def __init__(self):
-        self.now = 0.0
-        loop = self
-
-        class Selector(selectors.DefaultSelector):
-            def select(self, timeout=None):
-                if timeout is None:
-                    raise RuntimeError("the scenario waits for nothing scheduled: it would never end")
-                loop.now += max(timeout, 0.0)  # idle until the next timer: jump to it
-                return super().select(0)
-
-        super().__init__(Selector())
-
-    def time(self) -> float:
-        return self.now
-
-    def run_scenario(self, scenario, *closables, timeout: float = 60.0) -> None:
-        """Run the coroutine ``scenario`` to its end (at most ``timeout`` virtual s), then close this loop and
-        ``closables``."""
-        try:
-            self.run_until_complete(asyncio.wait_for(scenario, timeout=timeout))
-        finally:
-            self.close()
-            for thing in closables:
-                thing.close()
 
 
 def angle_deg(a, b):
