@@ -208,11 +208,12 @@ def voila_server(notebook, workdir, query: str = "", cwd=None, timeout: float = 
 
 
 @contextlib.contextmanager
-def lab_server(root_dir, workdir, timeout: float = 120.0) -> Iterator[str]:
+def lab_server(root_dir, workdir, timeout: float = 120.0, base_url: str = "/") -> Iterator[str]:
     """Start JupyterLab on 127.0.0.1 serving ``root_dir`` with a token; yield its URL with ``?token=``.
 
     Lab runs from this environment (so it reads the course's settings, e.g. no news pop-up) with
     ``HOME=workdir`` (its user settings and runtime files go there) and writes ``workdir/lab.log``.
+    ``base_url`` serves it under a URL prefix (``--ServerApp.base_url``), as JupyterHub does.
     Its kernels are not in test mode (:func:`rcm_edu.course.in_test_mode`): they run as a student's.
     See :func:`_server` for the start and the stop (one SIGTERM: two SIGINTs would leave its kernels'
     meshcat servers orphaned).
@@ -229,13 +230,13 @@ def lab_server(root_dir, workdir, timeout: float = 120.0) -> Iterator[str]:
     def command(port):
         return [str(lab), "--no-browser", "--ip=127.0.0.1", f"--port={port}", "--port-retries=0",
                 f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={root_dir}",
-                "--LabApp.expose_app_in_browser=True", *root]
+                f"--ServerApp.base_url={base_url}", "--LabApp.expose_app_in_browser=True", *root]
 
     env = {**os.environ, "HOME": str(workdir)}
     env.pop("JUPYTER_CONFIG_DIR", None)
     env.pop(TEST_MODE_VARIABLE, None)  # the kernels run as a student's do, not as under nbval
     with _server("jupyter-lab", command, workdir / "lab.log", env, root_dir, timeout, stop_timeout=60) as url:
-        yield f"{url}/lab?token={token}"
+        yield f"{url}{base_url.rstrip('/')}/lab?token={token}"
 
 
 #: JavaScript: whether the current notebook's kernel exists and is idle.
@@ -316,26 +317,9 @@ def _answers(url: str) -> bool:
 @contextlib.contextmanager
 def lab_server_under_prefix(root_dir, workdir, base_url: str = "/user/student/",
                             timeout: float = 120.0) -> Iterator[str]:
-    """:func:`lab_server` under a hub-like URL prefix (``--ServerApp.base_url``): yields ``...PREFIX/lab?token=``.
+    """:func:`lab_server` under a hub-like URL prefix: yields ``...PREFIX/lab?token=``.
 
     JupyterHub serves each user's Lab under such a prefix; a page that assumes the server's root breaks there.
     """
-    import sys
-
-    from rcm_edu.course import TEST_MODE_VARIABLE
-
-    workdir = Path(workdir)
-    lab = Path(sys.executable).with_name("jupyter-lab")
-    token = secrets.token_hex(16)
-    root = ["--allow-root"] if os.geteuid() == 0 else []
-
-    def command(port):
-        return [str(lab), "--no-browser", "--ip=127.0.0.1", f"--port={port}", "--port-retries=0",
-                f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={root_dir}",
-                f"--ServerApp.base_url={base_url}", "--LabApp.expose_app_in_browser=True", *root]
-
-    env = {**os.environ, "HOME": str(workdir)}
-    env.pop("JUPYTER_CONFIG_DIR", None)
-    env.pop(TEST_MODE_VARIABLE, None)
-    with _server("jupyter-lab", command, workdir / "lab.log", env, root_dir, timeout, stop_timeout=60) as url:
-        yield f"{url}{base_url.rstrip('/')}/lab?token={token}"
+    with lab_server(root_dir, workdir, timeout, base_url=base_url) as url:
+        yield url
