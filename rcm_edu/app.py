@@ -38,15 +38,27 @@ click again once it stopped): the motion in progress is never replaced half-way.
 click handler starts the motion as an asyncio task on the kernel's event loop, stepping physics in
 chunks and yielding between them, so the page stays live; :meth:`ClickApp.click` runs the same
 pipeline and returns when the move has ended.
+
+**The frame a click reads** is :attr:`ClickApp.frame`, the full-resolution frame on screen: the camera's
+at the robot's pose when it last came to rest (or, after look from home, the home pose's). A full
+1280x720 TinyRenderer frame takes 0.2 to 0.4 s and holds the GIL, so where the page asks for one (the
+end of a motion started in the page, the buttons and menus) it is rendered off the event loop, in a
+:class:`~rcm_edu.render_worker.RenderWorker` process mirroring the sim's world and joints, and shown when it
+arrives; meanwhile the page stays live, the image shows the last live preview, the status says the frame
+is being rendered, and a click is **refused** (the preview is not a frame clicks are read from: click again
+once the frame is shown). A frame that arrives after the robot has moved again is dropped and asked for
+anew. Where no worker can start, full frames render on the loop as before and the status panel says so.
+The methods a script calls (:meth:`ClickApp.click`, :meth:`~ClickApp.refresh`, ...) render in the kernel
+and return once the frame is on screen.
 """
 
 from __future__ import annotations
 
+import asyncio
 import html
 import math
 import time
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 import ipywidgets as widgets
 import numpy as np
@@ -67,13 +79,11 @@ from .pipeline import (
     plan_fields,
 )
 from .query import RESOLUTIONS
+from .render_worker import RenderWorker, WorkerError
 from .sim import RCMSim
 from .validation import check_image_size, describe, flag, instance, integer
 
-if TYPE_CHECKING:
-    import asyncio
-
-__all__ = ["AIM_HINT", "LIVE_PERIOD", "SPEEDS", "VIEWS", "ClickApp", "ClickView", "status_html"]
+__all__ = ["AIM_HINT", "LIVE_PERIOD", "PENDING_MESSAGE", "SPEEDS", "VIEWS", "ClickApp", "ClickView", "status_html"]
 
 #: While the needle moves the camera image is a live preview of this size (px, width; the height keeps the
 #: camera's aspect ratio), rendered after a physics chunk once :data:`LIVE_PERIOD` s of wall time have passed
@@ -85,6 +95,9 @@ LIVE_PERIOD = 0.02
 #: The playback speeds offered: simulated seconds per wall second (inf: as fast as the machine goes).
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "fastest": math.inf}
 VIEWS = ("RGB", "depth", "segmentation")
+#: The refusal of a click while the full-resolution frame is being rendered (the image shows the live preview).
+PENDING_MESSAGE = ("click refused: the camera's full-resolution frame is still being rendered (the image shows the "
+                   "last live preview, which clicks are not read from); click again once it is shown")
 #: The note beside the image: the camera rides on the needle, so after a move it sees what the needle reached.
 AIM_HINT = ("The camera rides on the needle: after a move it sees only what the needle reached. To aim at another "
             "target, press <b>look from home</b> (the view from the home pose; the needle stays where it is and the "
@@ -115,6 +128,10 @@ class ClickApp:
     ik : callable
         The inverse kinematics clicks are planned with (:func:`rcm_edu.pipeline.plan_click`),
         default :func:`rcm_edu.ik`: a student's IK with the same signature drives the app.
+    worker : bool
+        Render the full frames the page asks for in a :class:`~rcm_edu.render_worker.RenderWorker` process, off
+        the event loop (started with the app where an event loop runs, as in a kernel, else with the first such
+        frame). False, or where it cannot start: on the loop (:attr:`render_note` says why).
 
     Attributes
     ----------
@@ -132,6 +149,9 @@ class ClickApp:
         The last :data:`RESULTS_KEPT` clicks and home moves, refused ones included, oldest first.
     clicks : int
         How many clicks and home moves so far, refused ones included.
+    render_note : str or None
+        Why full frames render on the event loop (the worker could not start, or stopped); None otherwise. The
+        status panel shows it.
 
     Examples
     --------
@@ -143,7 +163,7 @@ class ClickApp:
     """
 
     def __init__(self, sim: RCMSim | None = None, viewer=None, *, camera=None, seed: int = 0, speed: float = 1.0,
-                 live: bool = True, ik=kinematics.ik):
+                 live: bool = True, ik=kinematics.ik, worker: bool = True):
         where = "ClickApp"
         instance(sim, (RCMSim, type(None)), "sim", where)
         if sim is not None and sim.closed:
@@ -153,13 +173,17 @@ class ClickApp:
         self.seed = integer(seed, "seed", where)
         speed = check_speed(speed, where)
         self.live = flag(live, "live", where)
+        use_worker = flag(worker, "worker", where)
         if not callable(ik):
             raise InputTypeError(f"{where}: ik must be a function like rcm_edu.ik, got {describe(ik)}")
         self._closed = False
         self._own_sim = sim is None
         sim = RCMSim(camera=camera, seed=seed) if sim is None else sim
         sim.set_robot_collisions(False)
-        self.session = ClickSession(sim, ik=ik, speed=speed, on_finish=self.refresh)
+        self.session = ClickSession(sim, ik=ik, speed=speed, on_finish=self._at_rest)
+        self.render_note: str | None = None
+        self._worker_wanted, self._worker = use_worker, None  # the worker: started where the page first needs it
+        self._pending: asyncio.Task | None = None  # showing the frame the page waits for (rendered off the loop)
         self._own_viewer = viewer is None
         if viewer is None:
             from .viz import Viewer
@@ -171,6 +195,8 @@ class ClickApp:
         self.widget, self.status = self.view.widget, self.view.status  # what a page and tests read
         self.refresh()
         self.view.show_status()  # the panel and its labels from the start: the layout does not move later
+        if use_worker and _running_loop() is not None:  # a kernel: the worker boots while the student looks
+            self._page_worker()
 
     # -- public -------------------------------------------------------------------------------
 
@@ -183,8 +209,21 @@ class ClickApp:
 
     @property
     def frame(self) -> Frame | None:
-        """The frame on screen: clicks are read from it."""
+        """The full-resolution frame on screen: clicks are read from it (while :attr:`pending`, the last one shown)."""
         return self.session.frame
+
+    @property
+    def worker(self) -> RenderWorker | None:
+        """The process rendering the page's full frames (None: not started yet, ``worker=False``, or see
+        :attr:`render_note`)."""
+        return self._worker
+
+    @property
+    def pending(self) -> asyncio.Task | None:
+        """The task that shows the frame the page waits for, rendered off the event loop (None when none is
+        pending). Await it for the :class:`Frame` shown (``None``: a newer request or a motion superseded it, and
+        the task was cancelled). Clicks are refused meanwhile (:data:`PENDING_MESSAGE`)."""
+        return self._pending if self._pending is not None and not self._pending.done() else None
 
     @property
     def speed(self) -> float:
@@ -201,12 +240,12 @@ class ClickApp:
         This is the live view: it ends a :meth:`look_from_home`.
         """
         self._check_open("refresh")
-        self.view.show(self.sim.render(), home_view=False)
+        self._show_camera(home_view=False, wait=True)
         if self.viewer is not None:
             self.viewer.show(self.frame.q)
         return self.frame
 
-    def look_from_home(self) -> ClickResult:
+    def look_from_home(self, wait: bool = True) -> ClickResult:
         """Show the frame the camera would see from ``params.home``, the needle staying where it rests.
 
         The robot is put at home for one render and back at once, its joint positions and velocities
@@ -214,14 +253,15 @@ class ClickApp:
         :attr:`frame`: the next click is read from it (its depth, intrinsics and camera pose) and the
         needle goes from where it is to the clicked point. :meth:`refresh` (or any motion) returns to
         the live view. Returns a :class:`~rcm_edu.pipeline.ClickResult` saying what the image shows;
-        ``ok=False`` (and nothing changes) while the needle moves.
+        ``ok=False`` (and nothing changes) while the needle moves. ``wait=False`` (the page's toggle): where an
+        event loop runs, the frame is rendered off it and shown once rendered (:attr:`pending`).
         """
         self._check_open("look_from_home")
         refused = self._refusal_while_moving("look from home")
         if refused is not None:
             self.view.set_home_view(False)
             return refused
-        self.view.show(render_from(self.sim, self.sim.params.home), home_view=True)
+        self._show_camera(home_view=True, wait=wait)
         return self._done("the image shows the view from the home pose (the needle has not moved): click any "
                           "target in it")
 
@@ -267,11 +307,12 @@ class ClickApp:
         self._check_open("home")
         return self.session.home(wait=True)
 
-    def new_targets(self, seed: int | None = None) -> ClickResult:
+    def new_targets(self, seed: int | None = None, wait: bool = True) -> ClickResult:
         """Rebuild the world with the scene of ``seed`` (default: the next seed), the robot where it is.
 
         Returns a :class:`~rcm_edu.pipeline.ClickResult` naming the new targets; ``ok=False`` (and nothing
-        changes) while the needle moves."""
+        changes) while the needle moves. ``wait=False`` (the page's button): the new frame as in
+        :meth:`look_from_home`."""
         self._check_open("new_targets")
         if seed is not None:
             seed = integer(seed, "seed", "ClickApp.new_targets")
@@ -288,15 +329,16 @@ class ClickApp:
             self.viewer.set_targets(self.sim.scene.targets)
             self.viewer.clear_mark()
             self.viewer.clear_trail()
-        self.refresh()
+        self._show_camera(home_view=False, wait=wait)
         names = ", ".join(t.name for t in self.sim.scene.targets)
         return self._done(f"new targets (scene seed {self.seed}): {names}")
 
-    def set_resolution(self, width: int, height: int) -> ClickResult:
+    def set_resolution(self, width: int, height: int, wait: bool = True) -> ClickResult:
         """Render at ``width`` x ``height`` pixels from now on (same field of view); shows a new frame.
 
         The size is checked (:func:`rcm_edu.validation.check_image_size`) before anything is rendered.
         Returns a :class:`~rcm_edu.pipeline.ClickResult`; ``ok=False`` (and nothing changes) while the needle moves.
+        ``wait=False`` (the page's menu): the new frame as in :meth:`look_from_home`.
         """
         self._check_open("set_resolution")
         check_image_size(width, height, "ClickApp.set_resolution")
@@ -305,7 +347,7 @@ class ClickApp:
             return refused
         cam = self.sim.camera
         self.sim.camera = PinholeCamera.from_spec(CameraSpec(width, height, cam.fov_x_deg, cam.near, cam.far))
-        self.refresh()
+        self._show_camera(home_view=False, wait=wait)
         return self._done(f"camera at {width}x{height} px, f = {self.sim.camera.fx:.1f} px")
 
     def add_panel(self, panel) -> None:
@@ -323,7 +365,7 @@ class ClickApp:
 
     def close(self) -> None:
         """Stop a motion in progress, close the widgets, an attached teleop and what the app made itself
-        (its sim, its viewer).
+        (its sim, its viewer, its render worker: the process exits).
 
         The motion stops at once (:meth:`ClickSession.stop <rcm_edu.pipeline.ClickSession.stop>`), before
         the sim goes, so the cancelled task has nothing left to do with PyBullet. Idempotent; afterwards
@@ -333,6 +375,9 @@ class ClickApp:
             return
         self._closed = True
         self.session.stop()
+        self._supersede()
+        if self._worker is not None:
+            self._worker.close()
         for panel in self._panels:
             panel.close()
         self._panels = []
@@ -351,10 +396,89 @@ class ClickApp:
     # -- private ------------------------------------------------------------------------------
 
     def _click(self, u, v, start: float, wait: bool):
+        if self.pending is not None:  # the image shows a preview: no frame to read the click from yet
+            return self.session.record(self.session.refused(PENDING_MESSAGE))
         try:
             return self.session.click(u, v, wait=wait, start=start)
         except InputError as exc:  # in the UI a malformed click is refused like any other, the robot where it is
             return self.session.record(self.session.refused(str(exc).removeprefix("plan_click: ")))
+
+    def _show_camera(self, home_view: bool, wait: bool) -> None:
+        """Show the camera's frame now (``home_view``: the one from the home pose): rendered here when ``wait``, or
+        where no event loop runs or no worker serves; otherwise asked of the worker and shown once rendered
+        (:attr:`pending`). Either way it supersedes a frame still pending."""
+        superseded = self._supersede()
+        worker = None if wait else self._page_worker()
+        if worker is None:
+            self.view.show(render_from(self.sim, self.sim.params.home) if home_view else self.sim.render(), home_view)
+            if superseded:
+                self.view.show_status()  # no longer "being rendered"
+            return
+        self._pending = asyncio.ensure_future(self._show_rendered(worker, home_view))
+        self.view.show_status()  # the image row says the frame is being rendered
+
+    async def _show_rendered(self, worker: RenderWorker, home_view: bool) -> Frame:
+        """Ask ``worker`` for the frame and show it: again if the robot has moved meanwhile (the frame shown is
+        the one at the robot's pose), here if the worker has stopped; the picture encoded off the loop too."""
+        sim = self.sim
+        try:
+            while True:
+                try:
+                    frame = await asyncio.wrap_future(worker.render(sim, sim.params.home if home_view else None))
+                except WorkerError as exc:
+                    self._worker_failed(exc)
+                    frame = render_from(sim, sim.params.home) if home_view else sim.render()
+                    break
+                if home_view or np.array_equal(frame.q, sim.q):
+                    break
+            mode = self.view.mode.value
+            picture = await asyncio.to_thread(self.view.picture, frame)
+        except (InputError, ClosedError) as exc:  # e.g. the sim closed by its owner meanwhile: say so, no traceback
+            self._pending = None
+            self.view.set_message(f"the camera's frame could not be shown: {exc}")
+            return None
+        self._pending = None
+        self.view.show(frame, home_view, picture if self.view.mode.value == mode else None)
+        self.view.show_status()  # no longer "being rendered"
+        return frame
+
+    def _page_worker(self) -> RenderWorker | None:
+        """The worker for the page's frames, started if need be; None where no event loop runs, with
+        ``worker=False``, or once it could not start or has stopped (:attr:`render_note` says why)."""
+        if not self._worker_wanted or _running_loop() is None:
+            return None
+        if self._worker is None:
+            try:
+                self._worker = RenderWorker()
+            except WorkerError as exc:
+                self._worker_failed(exc)
+        return self._worker
+
+    def _worker_failed(self, exc: WorkerError) -> None:
+        """From now on full frames render on the loop; the status panel says why."""
+        self._worker_wanted = False
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
+        self.render_note = f"full frames render on the kernel's event loop (the page freezes while one renders): {exc}"
+        self.view.show_status()
+
+    def _supersede(self) -> bool:
+        """Cancel the frame pending, if any (a newer frame or a motion replaces it); whether one was."""
+        task, self._pending = self._pending, None
+        if task is None or task.done():
+            return False
+        if not task.get_loop().is_closed():
+            task.cancel()
+        return True
+
+    def _at_rest(self) -> None:
+        """A motion has ended (the session's ``on_finish``): the 3-D view and the camera's frame at rest, the one
+        the next click reads; off the loop when the motion ran as a task on it (the page's), else here."""
+        if self.viewer is not None:
+            self.viewer.show(self.sim.q)
+        task = self.session.task
+        self._show_camera(home_view=False, wait=task is None or task is not _current_task())
 
     def _refusal_while_moving(self, what: str) -> ClickResult | None:
         """The refusal of ``what`` while the needle moves (the status shows it); None while it rests."""
@@ -414,14 +538,14 @@ class ClickView:
         self.home_button = widgets.Button(description="home", icon="home", tooltip="move the needle to its home pose")
         self.home_button.on_click(lambda _: app.session.home(wait=False))
         self.targets_button = widgets.Button(description="new targets", tooltip="a new scene (the next seed)")
-        self.targets_button.on_click(lambda _: app.new_targets())
+        self.targets_button.on_click(lambda _: app.new_targets(wait=False))
         self.speed_menu = widgets.Dropdown(options=_offered(SPEEDS, app.speed, f"{app.speed:g}×"),
                                            value=app.speed, description="speed")
         self.speed_menu.observe(lambda change: setattr(app, "speed", change["new"]), names="value")
         size = (app.sim.camera.width, app.sim.camera.height)
         self.resolution_menu = widgets.Dropdown(options=_offered(RESOLUTIONS, size, f"{size[0]}×{size[1]}"),
                                                 value=size, description="camera")
-        self.resolution_menu.observe(lambda change: app.set_resolution(*change["new"]), names="value")
+        self.resolution_menu.observe(lambda change: app.set_resolution(*change["new"], wait=False), names="value")
         self.status = widgets.HTML()
         self.status.add_class("rcm-status")
         left = widgets.VBox([view_row, self.image, hint], layout=widgets.Layout(width="58%", overflow="hidden"))
@@ -455,16 +579,24 @@ class ClickView:
             self.home_view_toggle.value = on
             self.home_view_toggle.observe(self._on_toggle, names="value")
 
-    def show(self, frame: Frame, home_view: bool) -> None:
-        """Put ``frame`` on screen: it becomes the session's frame, the one clicks are read from."""
+    def show(self, frame: Frame, home_view: bool, picture: bytes | None = None) -> None:
+        """Put ``frame`` on screen (``picture``: its JPEG in the chosen mode, if made already): it becomes the
+        session's frame, the one clicks are read from."""
         self.session.frame = frame
         self.set_home_view(home_view)
-        self.show_picture()
+        if picture is None:
+            self.show_picture()
+        else:
+            self.image.value = picture
+
+    def picture(self, frame: Frame) -> bytes:
+        """``frame`` as a JPEG in the chosen mode, :attr:`marker` (the clicked point) marked."""
+        return jpeg(_picture(frame, self.mode.value, self.session.sim, self.marker))
 
     def show_picture(self) -> None:
-        """Show the frame on screen in the chosen mode, :attr:`marker` (the clicked point) marked."""
-        if self.session.frame is not None:
-            self.image.value = jpeg(_picture(self.session.frame, self.mode.value, self.session.sim, self.marker))
+        """Show the frame on screen in the chosen mode (not while a new one is pending: the preview stays)."""
+        if self.session.frame is not None and self.app.pending is None:
+            self.image.value = self.picture(self.session.frame)
 
     def set_message(self, message: str) -> None:
         """Show ``message`` in the status, the other fields as they are."""
@@ -477,7 +609,8 @@ class ClickView:
         offline = viewer.offline if viewer is not None else None
         self.status.value = status_html(self._last or ClickResult(True, "click a target in the camera image"),
                                         session.state if session.busy else None, self.home_view, session.clicks,
-                                        session.frame, offline)
+                                        session.frame, offline, pending=self.app.pending is not None,
+                                        render_note=self.app.render_note)
         if offline and not self._view_off_shown:  # the 3-D view's server found dead: its note instead, once
             self._view_off_shown = True
             self.view3d.outputs = ()
@@ -487,9 +620,9 @@ class ClickView:
 
     def _on_toggle(self, change) -> None:
         if change["new"]:
-            self.app.look_from_home()
+            self.app.look_from_home(wait=False)
         else:
-            self.app.refresh()
+            self.app._show_camera(home_view=False, wait=False)
             self.set_message("the image shows the camera's view now")
 
     def on_start(self, plan: ClickPlan | None) -> None:
@@ -501,6 +634,7 @@ class ClickView:
         known = {"q_start": self.session.sim.q} if plan is None else plan_fields(plan)
         self.show_status(ClickResult(False, f"{self.session.state} ...", **known))
         self.enable(False)
+        self.app._supersede()  # a frame still pending would show a pose the needle is leaving
         self.set_home_view(False)  # the frames shown while moving are live ones
         self._next_live = -math.inf
 
@@ -547,6 +681,19 @@ class ClickView:
             widget.close()
 
 
+def _running_loop() -> asyncio.AbstractEventLoop | None:
+    """The event loop running in this thread (a kernel's, Voila's), or None (a script)."""
+    try:
+        return asyncio.get_running_loop()
+    except RuntimeError:
+        return None
+
+
+def _current_task() -> asyncio.Task | None:
+    """The asyncio task running now, or None (no task, or no event loop)."""
+    return asyncio.current_task() if _running_loop() is not None else None
+
+
 def _offered(options: dict, value, label: str) -> dict:
     """A menu's options: ``options``, with ``value`` first under ``label`` when it is not one of them."""
     return dict(options) if value in options.values() else {label: value, **options}
@@ -568,16 +715,18 @@ def _picture(frame: Frame, mode: str, sim: RCMSim, marker: np.ndarray | None) ->
 
 
 def status_html(r: ClickResult, moving: str | None, home_view: bool, clicks: int, frame: Frame | None,
-                view_off: str | None) -> str:
+                view_off: str | None, pending: bool = False, render_note: str | None = None) -> str:
     """The status panel: a table of ``r``'s fields, the state (``moving``: what the motion does, None: idle),
-    which frame is on screen, the click count and ``view_off`` (why the 3-D view is off, or None)."""
+    which frame is on screen (``pending``: a new one is being rendered), the click count, ``view_off`` (why the
+    3-D view is off, or None) and ``render_note`` (why full frames render on the kernel's loop, or None)."""
 
     def mm(p):
         return "" if p is None else ", ".join(f"{1e3 * x:.3f}" for x in p)
 
     rows = [
         ("state", "state", "moving" if moving else "idle", moving or ""),
-        ("image", "image", "from the home pose" if home_view else "the camera now",
+        ("image", "image", "being rendered" if pending else "from the home pose" if home_view else "the camera now",
+         "the live preview until the full-resolution frame is shown; clicks wait for it" if pending else
          "the needle rests elsewhere; clicks are read from this view" if home_view else ""),
         ("clicks", "clicks", str(clicks), "clicks and home moves so far, refused ones included"),
         ("pixel", "clicked pixel (u, v)", "" if r.pixel is None else f"{r.pixel[0]:.2f}, {r.pixel[1]:.2f}",
@@ -595,6 +744,8 @@ def status_html(r: ClickResult, moving: str | None, home_view: bool, clicks: int
     ]
     if view_off:
         rows.append(("view3d", "3-D view", "off", view_off))
+    if render_note:
+        rows.append(("renderer", "full frames", "in the kernel", render_note))
     body = "".join(
         f'<tr><th style="text-align:left;padding-right:1em;vertical-align:top">{html.escape(label)}</th>'
         f'<td data-field="{key}" style="padding-right:1em;overflow-wrap:anywhere">{html.escape(value)}</td>'

@@ -279,9 +279,11 @@ def test_a_click_whose_insertion_line_is_blocked_is_refused():
 def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_and_the_view_follows_the_needle():
     """On a virtual clock: the motion's task waits for the loop's clock between chunks (the wall time it took is
     its simulated time, within one chunk), other coroutines run all along, and a live preview LIVE_WIDTH px
-    wide is rendered after every chunk but at most every LIVE_PERIOD s while the needle moves."""
+    wide is rendered after every chunk but at most every LIVE_PERIOD s while the needle moves. A virtual clock
+    cannot wait for a process: the full frame renders in the kernel here (worker=False, the fallback);
+    tests/test_app_render.py runs the render worker on a real loop."""
     loop = VirtualClockLoop()
-    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True) as app:
+    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True, worker=False) as app:
         sim = app.sim
         renders = []  # (virtual time, q) of each camera render
         render = sim.render
@@ -338,9 +340,9 @@ def test_the_motion_runs_as_a_task_paced_to_real_time_a_second_click_is_refused_
 def test_a_render_slower_than_the_live_period_still_leaves_the_physics_that_long_between_two_renders():
     """Each render takes 0.5 s of the virtual clock (a busy machine): the next preview waits a quarter as long
     again after its end, so previews start at least 0.625 s apart and the physics keeps a fifth of the wall time,
-    not one preview per chunk."""
+    not one preview per chunk. The final frame renders in the kernel (worker=False: a virtual clock)."""
     loop = VirtualClockLoop()
-    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True) as app:
+    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=True, worker=False) as app:
         render = app.sim.render
         starts = []
 
@@ -561,7 +563,7 @@ def test_requests_other_than_clicks_while_the_needle_moves_are_refused_as_result
     ClickResult with ok=False saying why (never None, never only a status text), and the world, the camera and
     the frame on screen stay as they were; at rest the same requests succeed with ok=True."""
     loop = VirtualClockLoop()
-    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=False) as app:
+    with ClickApp(viewer=False, camera=SMALL, speed=1.0, live=False, worker=False) as app:
         frame, camera, seed = app.frame, app.sim.camera, app.seed
         u, v = centre_pixel(frame, app.sim.target_ids[0])
 
