@@ -3,10 +3,12 @@ live view during a click at 1x as the student sees it, and click-to-tip accuracy
 against the exact surface."""
 
 import asyncio
+import contextlib
 import math
 import time
 
 import numpy as np
+import psutil
 import pybullet
 
 from rcm_edu import CameraSpec, PinholeCamera, RCMParams, ik
@@ -76,57 +78,163 @@ def _click_event(frame, u, v, width=725.0):
             "boundingRectWidth": width, "boundingRectHeight": height}
 
 
+#: The heartbeat task's sleep, s: it measures the longest wait between two of its ticks.
+HEARTBEAT = 0.001
+
+
+@contextlib.contextmanager
+def loop_callbacks(durations: list):
+    """Time every callback asyncio's loops run meanwhile (a task's step, a timer, an I/O callback): append
+    ``(wall s, CPU s of the loop's thread)`` of each to ``durations``. The longest is the longest time the loop
+    could not serve anything else; its CPU time leaves out the time the process waited for a core on a shared
+    machine. (A heartbeat with a 1 ms sleep misses every other callback of a task that is behind time: its timer
+    is not due yet when the task's next step runs, so its gaps span two steps.)"""
+    run = asyncio.events.Handle._run
+
+    def timed(handle):
+        wall, cpu = time.perf_counter(), time.thread_time()
+        try:
+            return run(handle)
+        finally:
+            durations.append((time.perf_counter() - wall, time.thread_time() - cpu))
+
+    asyncio.events.Handle._run = timed
+    try:
+        yield durations
+    finally:
+        asyncio.events.Handle._run = run
+
+
+def _warm(app):
+    """Start the app's render worker and build its world (as a kernel does while the student looks at the page)."""
+
+    async def warm():
+        app.look_from_home(wait=False)
+        if app.pending is not None:
+            await app.pending
+
+    asyncio.run(warm())
+    app.refresh()
+
+
+def _click_at_1x(app, body, shown):
+    """One click on ``body``'s centre from home, in the kernel's way (an asyncio task), until the full-resolution
+    frame is on screen: the result, the click's time, the end of the motion, the longest wait between two ticks
+    of a heartbeat task, and the longest callback of the loop (wall and CPU time, :func:`loop_callbacks`).
+    ``shown`` collects the times of the image widget's updates."""
+    app.home()
+    frame = app.frame
+    event = _click_event(frame, *centre_pixel(frame, body))
+    ends, at_rest = [], app.session.on_finish
+    app.session.on_finish = lambda: (ends.append(time.perf_counter()), at_rest())
+    callbacks = []
+
+    async def one():
+        gaps = []
+
+        async def heartbeat():
+            last = time.perf_counter()
+            while True:
+                await asyncio.sleep(HEARTBEAT)
+                now = time.perf_counter()
+                gaps.append(now - last)
+                last = now
+
+        beat = asyncio.ensure_future(heartbeat())
+        await asyncio.sleep(0.05)
+        shown.clear()
+        gaps.clear()
+        with loop_callbacks(callbacks):
+            start = time.perf_counter()
+            result = await app.handle_event(event)
+            if app.pending is not None:  # the full frame, rendered off the loop
+                await app.pending
+        await asyncio.sleep(10 * HEARTBEAT)  # the heartbeat's tick after the last block (else cancelled first)
+        beat.cancel()
+        return result, start, max(gaps)
+
+    try:
+        result, start, gap = asyncio.run(one())
+    finally:
+        app.session.on_finish = at_rest
+    wall, cpu = np.max(callbacks, axis=0)
+    return result, {"start": start, "end": ends[-1], "gap": gap, "wall": float(wall), "cpu": float(cpu)}
+
+
 def live_rows():
     """Clicks at 1x with the live view on and the 3-D view live (a script has no widget frontend: the meshcat
-    server transport): the preview frames that reached the image widget during each motion, the motion's pace,
-    and the end of the motion to the full-resolution frame on screen, against bare renders timed in the same run."""
-    with ClickApp(camera=CameraSpec(1280, 720), speed=1.0, live=True) as app:
-        sim, shown = app.sim, []
-        app.view.image.observe(lambda change: shown.append(time.perf_counter()), names="value")
-        rates, paces, finals = [], [], []
-        for body in sim.target_ids[:4]:
-            app.home()
-            frame = app.frame
-            event = _click_event(frame, *centre_pixel(frame, body))
-
-            async def one(event=event):
-                start = time.perf_counter()
-                result = await app.handle_event(event)
-                return result, start
-
-            shown.clear()
-            result, start = asyncio.run(one())
-            if not result.ok:
-                continue
-            final = result.timings["final view"]
-            moving = [t for t in shown[:-1] if t > start]  # the last frame shown is the full-resolution one
-            wall = shown[-1] - final - start  # from the click to the end of the motion
-            rates.append(len(moving) / wall)
-            paces.append(result.timings["simulated"] / wall)
-            finals.append(final)
-        preview = app.view.preview_camera()
+    server transport), alternately in an app whose full frames render in its worker process (the page's way)
+    and in one that renders them on the loop (``worker=False``, as before): the preview frames that reached the
+    image widget during each motion, the motion's pace, the loop's longest block (a heartbeat task), and the end
+    of the motion to the full-resolution frame on screen, against bare renders timed in the same run."""
+    apps = {"worker": ClickApp(camera=CameraSpec(1280, 720), speed=1.0, live=True),
+            "loop": ClickApp(camera=CameraSpec(1280, 720), speed=1.0, live=True, worker=False)}
+    try:
+        _warm(apps["worker"])
+        shown = {name: [] for name in apps}
+        for name, app in apps.items():
+            app.view.image.observe(lambda change, seen=shown[name]: seen.append(time.perf_counter()), names="value")
+        stats = {name: {"rate": [], "pace": [], "final": [], "gap": [], "wall": [], "cpu": []} for name in apps}
+        sim = apps["worker"].sim
+        preview = apps["worker"].view.preview_camera()
         view = view_matrix(sim.camera_pose())
 
         def bare(cam):
             return lambda: pybullet.getCameraImage(cam.width, cam.height, view, projection_matrix(cam),
                                                    renderer=pybullet.ER_TINY_RENDERER, physicsClientId=sim.client)
 
-        t_preview, t_full = median_time(bare(preview), repeat=7), median_time(bare(sim.camera), repeat=5)
-    rate, final = float(np.median(rates)), float(np.median(finals))
-    clicks = f"{len(rates)} clicks on targets from home"
+        bare_full = []
+        for body in sim.target_ids[:4]:
+            for name, app in apps.items():  # alternately, so that both see the same load
+                result, times = _click_at_1x(app, body, shown[name])
+                if not result.ok:
+                    continue
+                start, end = times["start"], times["end"]
+                wall = end - start  # from the click to the end of the motion
+                stats[name]["rate"].append(len([t for t in shown[name] if start < t <= end]) / wall)
+                stats[name]["pace"].append(result.timings["simulated"] / wall)
+                stats[name]["final"].append(shown[name][-1] - end)  # the last image is the full frame
+                for key in ("gap", "wall", "cpu"):
+                    stats[name][key].append(times[key])
+            bare_full.append(median_time(bare(sim.camera), repeat=1))
+        t_preview, t_full = median_time(bare(preview), repeat=7), float(np.median(bare_full))
+        pss = psutil.Process(apps["worker"].worker.pid).memory_full_info().pss
+    finally:
+        for app in apps.values():
+            app.close()
+    after, before = stats["worker"], stats["loop"]
+
+    def spread(values, scale=1.0):
+        return {"p5": float(np.percentile(values, 5)) * scale, "p95": float(np.percentile(values, 95)) * scale}
+
+    rate, pace, final, gap, wall, cpu = (float(np.median(after[k])) for k in ("rate", "pace", "final", "gap", "wall",
+                                                                             "cpu"))
+    final_before, gap_before, wall_before, cpu_before = (float(np.median(before[k])) for k in ("final", "gap", "wall",
+                                                                                              "cpu"))
+    clicks = f"{len(after['rate'])} clicks on targets from home"
     return [
         Row("app", f"live frames reaching the image widget during a click at 1x ({LIVE_WIDTH}x{preview.height} "
             "preview, 1280x720 camera, 3-D view live)", "rate", rate, "frames/s",
             baseline=f"bare getCameraImage at {preview.width}x{preview.height}", ratio=rate * t_preview,
-            p5=float(np.percentile(rates, 5)), p95=float(np.percentile(rates, 95)),
-            note=f"goal >= 30 frames/s; {clicks}; ratio = live rate / bare render rate"),
-        Row("app", "pace of the motion during a click at 1x with the live view", "rate", float(np.median(paces)),
-            "sim s / wall s", baseline="real time", ratio=float(np.median(paces)),
-            p5=float(np.percentile(paces, 5)), p95=float(np.percentile(paces, 95)), note=f"goal >= 0.95; {clicks}"),
-        Row("app", "end of the motion to the 1280x720 frame on screen (render, JPEG, widget)", "timing",
-            final * 1e3, "ms", baseline="bare getCameraImage at 1280x720", ratio=final / t_full,
-            p5=float(np.percentile(finals, 5)) * 1e3, p95=float(np.percentile(finals, 95)) * 1e3,
-            note="goal: ratio <= 1.3"),
+            **spread(after["rate"]), note=f"goal >= 30 frames/s; {clicks}; ratio = live rate / bare render rate"),
+        Row("app", "pace of the motion during a click at 1x with the live view", "rate", pace, "sim s / wall s",
+            baseline="real time", ratio=pace, **spread(after["pace"]), note=f"goal >= 0.95; {clicks}"),
+        Row("app", "longest event-loop callback during a click at 1x, to the full frame on screen, CPU time (full "
+            "frame in the render worker)", "timing", cpu * 1e3, "ms", baseline="the same, full frame rendered on the "
+            f"loop (worker=False: {cpu_before * 1e3:.0f} ms)", ratio=cpu / cpu_before, **spread(after["cpu"], 1e3),
+            note=f"goal <= 25 ms; every callback the loop ran timed; wall time {wall * 1e3:.0f} ms (worker=False: "
+                 f"{wall_before * 1e3:.0f} ms) on this shared machine; {clicks}"),
+        Row("app", "longest wait between two ticks of a heartbeat task during a click at 1x (full frame in the "
+            "render worker)", "timing", gap * 1e3, "ms", baseline=f"the same, full frame rendered on the loop "
+            f"(worker=False: {gap_before * 1e3:.0f} ms)", ratio=gap / gap_before, **spread(after["gap"], 1e3),
+            note=f"a {HEARTBEAT * 1e3:g} ms sleep; wall time: it counts waits for a core, and spans two steps of a "
+                 "motion that is behind time"),
+        Row("app", "end of the motion to the 1280x720 frame on screen (worker render, shared memory, JPEG, widget)",
+            "timing", final * 1e3, "ms", baseline="bare getCameraImage at 1280x720", ratio=final / t_full,
+            **spread(after["final"], 1e3), note=f"goal: ratio <= 1.3; rendered on the loop (worker=False): "
+                                                 f"{final_before * 1e3:.0f} ms, ratio {final_before / t_full:.2f}"),
+        Row("app", "render worker's memory (PSS), 1280x720 frames", "memory", pss / 2**20, "MB",
+            note="its own interpreter, numpy, PyBullet and world; the frame's shared memory counted half"),
     ]
 
 
