@@ -95,6 +95,10 @@ LIVE_PERIOD = 0.02
 #: The playback speeds offered: simulated seconds per wall second (inf: as fast as the machine goes).
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "fastest": math.inf}
 VIEWS = ("RGB", "depth", "segmentation")
+#: How long the app waits for a frame from its render worker before it stops the worker and renders in the
+#: kernel, s (a 1280x720 frame takes 0.2 to 0.6 s on a busy 2-core machine): a worker that hangs never leaves the
+#: page without a frame, or its clicks refused, for longer.
+WORKER_TIMEOUT = 30.0
 #: The refusal of a click while the full-resolution frame is being rendered (the image shows the live preview).
 PENDING_MESSAGE = ("click refused: the camera's full-resolution frame is still being rendered (the image shows the "
                    "last live preview, which clicks are not read from); click again once it is shown")
@@ -424,9 +428,11 @@ class ClickApp:
         try:
             while True:
                 try:
-                    frame = await asyncio.wrap_future(worker.render(sim, sim.params.home if home_view else None))
-                except WorkerError as exc:
-                    self._worker_failed(exc)
+                    frame = await asyncio.wait_for(
+                        asyncio.wrap_future(worker.render(sim, sim.params.home if home_view else None)), WORKER_TIMEOUT)
+                except (TimeoutError, WorkerError) as exc:
+                    self._worker_failed(exc if isinstance(exc, WorkerError) else WorkerError(
+                        f"the render worker (process {worker.pid}) did not answer within {WORKER_TIMEOUT:g} s"))
                     frame = render_from(sim, sim.params.home) if home_view else sim.render()
                     break
                 if home_view or np.array_equal(frame.q, sim.q):
@@ -454,7 +460,7 @@ class ClickApp:
                 self._worker_failed(exc)
         return self._worker
 
-    def _worker_failed(self, exc: WorkerError) -> None:
+    def _worker_failed(self, exc: WorkerError) -> None:  # stops the worker too
         """From now on full frames render on the loop; the status panel says why."""
         self._worker_wanted = False
         if self._worker is not None:

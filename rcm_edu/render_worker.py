@@ -52,7 +52,7 @@ __all__ = ["RenderWorker", "WorkerError"]
 #: The directory that holds the rcm_edu package: the worker imports the same rcm_edu as its parent.
 _PACKAGE_ROOT = str(Path(__file__).resolve().parent.parent)
 #: How long :meth:`RenderWorker.close` waits for the worker to exit before it kills it, s.
-EXIT_WAIT = 5.0
+EXIT_WAIT = 2.0
 #: A frame's arrays in the shared memory, in this order: name, dtype, channels.
 LAYOUT = (("rgb", np.uint8, 3), ("depth", np.float64, 1), ("seg", np.int32, 1))
 

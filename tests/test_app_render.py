@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import psutil
@@ -21,6 +22,7 @@ import pytest
 from PIL import Image
 
 from rcm_edu import CameraSpec, RCMSim
+from rcm_edu import app as app_module
 from rcm_edu.app import LIVE_WIDTH, PENDING_MESSAGE, ClickApp
 from rcm_edu.errors import ClosedError, InputError, InputTypeError, JointLimitError, SimClosedError
 from rcm_edu.pictures import render_from
@@ -53,6 +55,22 @@ def no_worker_outlives_a_test():
     for proc in alive:
         proc.kill()
     assert not alive, f"render workers outlived the test: {[p.pid for p in alive]}"
+
+
+def gone(pid: int) -> bool:
+    """Whether process ``pid`` has exited (a zombie not reaped yet counts: it runs nothing)."""
+    try:
+        return psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
+
+
+def wait_gone(pid: int, timeout: float = 60.0) -> None:
+    """Wait until process ``pid`` has exited, without reaping it (its parent's Popen reads its exit code)."""
+    deadline = time.monotonic() + timeout
+    while not gone(pid):
+        assert time.monotonic() < deadline, f"process {pid} still runs after {timeout:g} s"
+        time.sleep(0.02)
 
 
 def assert_same_frame(got, expected):
@@ -123,6 +141,15 @@ def test_bad_requests_raise_clear_errors_before_anything_is_sent_and_the_worker_
         worker.render(sim)
 
 
+def test_a_request_to_a_worker_that_has_died_fails_with_a_worker_error_that_says_so():
+    with RCMSim(camera=CameraSpec(160, 90)) as sim, RenderWorker() as worker:
+        worker.render(sim).result(WAIT)
+        os.kill(worker.pid, signal.SIGKILL)
+        wait_gone(worker.pid)
+        with pytest.raises(WorkerError, match=rf"process {worker.pid}\) has exited \(code -9\)"):
+            worker.render(sim).result(WAIT)
+
+
 def test_the_worker_holds_no_port_and_exits_when_closed():
     with RCMSim(camera=CameraSpec(160, 90)) as sim:
         worker = RenderWorker()
@@ -133,7 +160,7 @@ def test_the_worker_holds_no_port_and_exits_when_closed():
         assert WORKER_MODULE in " ".join(proc.cmdline())
         worker.close()
         worker.close()  # idempotent
-        assert not psutil.pid_exists(proc.pid) or proc.status() == psutil.STATUS_ZOMBIE
+        assert gone(proc.pid)
         assert worker_processes() == []
 
 
@@ -151,12 +178,7 @@ def test_the_worker_exits_when_its_parent_dies():
     """)
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=WAIT)
     assert run.returncode == -signal.SIGKILL, run.stderr
-    pid = int(run.stdout.split()[0])
-    try:
-        proc = psutil.Process(pid)
-        proc.wait(timeout=60)  # raises TimeoutExpired if it is still running then
-    except psutil.NoSuchProcess:
-        pass  # already gone (and reaped by whoever adopted it)
+    wait_gone(int(run.stdout.split()[0]))  # fails if it still runs after a minute
 
 
 # --- the app's page: frames off the loop, and the clicks around them ---------------------------------------------
@@ -285,20 +307,42 @@ def test_a_worker_that_dies_is_replaced_by_in_process_rendering_and_the_app_clos
             await asyncio.wait_for(app.pending, WAIT)  # the worker serves
             pid = app.worker.pid
             os.kill(pid, signal.SIGKILL)
-            psutil.Process(pid).wait(timeout=60)
+            wait_gone(pid)
             app.view.home_view_toggle.value = False
             if app.pending is not None:
                 await asyncio.wait_for(app.pending, WAIT)
             return pid
 
         pid = asyncio.run(start_and_kill())
-        assert "has exited" in app.render_note and app.worker is None
+        assert "has exited (code -9)" in app.render_note and app.worker is None
         assert_same_frame(app.frame, app.sim.render())
-        assert not psutil.pid_exists(pid) or psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
+        assert gone(pid)
 
     async def started_with_the_app():  # where a loop runs (a kernel), the app starts its worker at once
         with ClickApp(viewer=False, camera=SMALL, speed=math.inf, live=False) as app:
             return app.worker.pid
 
     pid = asyncio.run(started_with_the_app())
-    assert not psutil.pid_exists(pid) or psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
+    assert gone(pid)
+
+
+def test_a_worker_that_hangs_is_stopped_after_the_timeout_and_the_frame_rendered_in_the_kernel(monkeypatch):
+    """A worker stopped (SIGSTOP) never answers: after WORKER_TIMEOUT (shortened here) the app stops it and renders
+    the frame itself, so the page is never left without a frame, nor its clicks refused, for longer."""
+    monkeypatch.setattr(app_module, "WORKER_TIMEOUT", 1.0)
+    with ClickApp(viewer=False, camera=SMALL, speed=math.inf, live=False) as app:
+
+        async def hang():
+            app.view.home_view_toggle.value = True
+            await asyncio.wait_for(app.pending, WAIT)  # the worker serves
+            pid = app.worker.pid
+            os.kill(pid, signal.SIGSTOP)
+            app.view.home_view_toggle.value = False
+            shown = await asyncio.wait_for(app.pending, WAIT)
+            return pid, shown
+
+        pid, shown = asyncio.run(hang())
+        assert "did not answer within 1 s" in app.render_note, app.render_note
+        assert app.worker is None and app.frame is shown
+        assert_same_frame(shown, app.sim.render())
+        assert gone(pid)
