@@ -4,9 +4,14 @@ While the needle moves, the app sends a 320-px-wide live preview after each phys
 ``LIVE_PERIOD`` s); at rest it sends the full 1280x720 frame clicks are read from. The page counts every image it
 loads, with its width: previews are exactly the frames shown during the motion, so their count is the number of
 live frames that reached the page between the first and the last physics chunk (a count, not a rate: the
-machine is shared). Under CI (CI=true) the test must run: a missing Chromium fails it instead of skipping.
+machine is shared). The full frame is rendered off the kernel's event loop, by the kernel's render worker (a
+process below the kernel), which exits with the kernel. Under CI (CI=true) the test must run: a missing Chromium
+fails it instead of skipping.
 """
 
+import time
+
+import psutil
 import pytest
 from browser import browser_page, require_chromium, wait_for
 from test_serve import app_server
@@ -25,6 +30,26 @@ COUNT_LOADS = """e => { window.rcmLoads = []; e.addEventListener('load', () =>
 
 def field(page, name: str) -> str:
     return page.locator(f'[data-field="{name}"]').inner_text()
+
+
+def exited(proc: psutil.Process) -> bool:
+    """Whether ``proc`` has exited (a zombie not reaped yet counts)."""
+    try:
+        return proc.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
+
+
+def render_workers() -> list[psutil.Process]:
+    """The rcm_edu render workers below this test process (the server's kernels' workers)."""
+    found = []
+    for proc in psutil.Process().children(recursive=True):
+        try:
+            if "rcm_edu.render_worker" in " ".join(proc.cmdline()) and proc.status() != psutil.STATUS_ZOMBIE:
+                found.append(proc)
+        except (psutil.NoSuchProcess, psutil.ZombieProcess):
+            continue
+    return found
 
 
 def test_live_frames_reach_the_page_while_the_needle_moves_and_the_full_frame_at_rest(tmp_path):
@@ -49,6 +74,13 @@ def test_live_frames_reach_the_page_while_the_needle_moves_and_the_full_frame_at
                  message="the full-resolution frame at rest")
         loads = page.evaluate("window.rcmLoads")
         message = field(page, "message")
+        workers = render_workers()
+        assert workers, "the kernel renders its full frames in a render worker process"
+        assert 'data-field="renderer"' not in page.locator(".rcm-status").inner_html()  # no note: the worker serves
+    deadline = time.monotonic() + 60
+    while not all(map(exited, workers)):
+        assert time.monotonic() < deadline, "render workers outlived their kernel"
+        time.sleep(0.1)
     assert message.startswith("reached the red box"), message
     widths = [width for _, width in loads]
     previews = [t for t, width in loads if width == LIVE_WIDTH]
