@@ -110,8 +110,8 @@ def _warm(app):
 
     async def warm():
         app.look_from_home(wait=False)
-        if app.pending is not None:
-            await app.pending
+        if app.frames.pending is not None:
+            await app.frames.pending
 
     asyncio.run(warm())
     app.refresh()
@@ -147,8 +147,8 @@ def _click_at_1x(app, body, shown):
         with loop_callbacks(callbacks):
             start = time.perf_counter()
             result = await app.handle_event(event)
-            if app.pending is not None:  # the full frame, rendered off the loop
-                await app.pending
+            if app.frames.pending is not None:  # the full frame, rendered off the loop
+                await app.frames.pending
         await asyncio.sleep(10 * HEARTBEAT)  # the heartbeat's tick after the last block (else cancelled first)
         beat.cancel()
         return result, start, max(gaps)
@@ -198,7 +198,7 @@ def live_rows():
                     stats[name][key].append(times[key])
             bare_full.append(median_time(bare(sim.camera), repeat=1))
         t_preview, t_full = median_time(bare(preview), repeat=7), float(np.median(bare_full))
-        pss = psutil.Process(apps["worker"].worker.pid).memory_full_info().pss
+        pss = psutil.Process(apps["worker"].frames.worker.pid).memory_full_info().pss
     finally:
         for app in apps.values():
             app.close()

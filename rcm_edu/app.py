@@ -134,8 +134,7 @@ class ClickApp:
         default :func:`rcm_edu.ik`: a student's IK with the same signature drives the app.
     worker : bool
         Render the full frames the page asks for in a :class:`~rcm_edu.render_worker.RenderWorker` process, off
-        the event loop (started with the app where an event loop runs, as in a kernel, else with the first such
-        frame). False, or where it cannot start: on the loop (:attr:`render_note` says why).
+        the event loop (:class:`CameraFrames`). False, or where none can start: on the loop.
 
     Attributes
     ----------
@@ -153,9 +152,8 @@ class ClickApp:
         The last :data:`RESULTS_KEPT` clicks and home moves, refused ones included, oldest first.
     clicks : int
         How many clicks and home moves so far, refused ones included.
-    render_note : str or None
-        Why full frames render on the event loop (the worker could not start, or stopped); None otherwise. The
-        status panel shows it.
+    frames : CameraFrames
+        Where full frames come from: its ``pending`` frame, ``worker`` and ``note`` (why frames render on the loop).
 
     Examples
     --------
@@ -184,10 +182,8 @@ class ClickApp:
         self._own_sim = sim is None
         sim = RCMSim(camera=camera, seed=seed) if sim is None else sim
         sim.set_robot_collisions(False)
-        self.session = ClickSession(sim, ik=ik, speed=speed, on_finish=self._at_rest)
-        self.render_note: str | None = None
-        self._worker_wanted, self._worker = use_worker, None  # the worker: started where the page first needs it
-        self._pending: asyncio.Task | None = None  # showing the frame the page waits for (rendered off the loop)
+        self.frames = CameraFrames(self, use_worker)
+        self.session = ClickSession(sim, ik=ik, speed=speed, on_finish=self.frames.at_rest)
         self._own_viewer = viewer is None
         if viewer is None:
             from .viz import Viewer
@@ -199,8 +195,7 @@ class ClickApp:
         self.widget, self.status = self.view.widget, self.view.status  # what a page and tests read
         self.refresh()
         self.view.show_status()  # the panel and its labels from the start: the layout does not move later
-        if use_worker and _running_loop() is not None:  # a kernel: the worker boots while the student looks
-            self._page_worker()
+        self.frames.page_worker()  # where a loop runs (a kernel) the worker boots while the student looks at the page
 
     # -- public -------------------------------------------------------------------------------
 
@@ -213,21 +208,8 @@ class ClickApp:
 
     @property
     def frame(self) -> Frame | None:
-        """The full-resolution frame on screen: clicks are read from it (while :attr:`pending`, the last one shown)."""
+        """The full-resolution frame on screen: clicks are read from it (while one is pending, the last one shown)."""
         return self.session.frame
-
-    @property
-    def worker(self) -> RenderWorker | None:
-        """The process rendering the page's full frames (None: not started yet, ``worker=False``, or see
-        :attr:`render_note`)."""
-        return self._worker
-
-    @property
-    def pending(self) -> asyncio.Task | None:
-        """The task that shows the frame the page waits for, rendered off the event loop (None when none is
-        pending). Await it for the :class:`Frame` shown (``None``: a newer request or a motion superseded it, and
-        the task was cancelled). Clicks are refused meanwhile (:data:`PENDING_MESSAGE`)."""
-        return self._pending if self._pending is not None and not self._pending.done() else None
 
     @property
     def speed(self) -> float:
@@ -244,7 +226,7 @@ class ClickApp:
         This is the live view: it ends a :meth:`look_from_home`.
         """
         self._check_open("refresh")
-        self._show_camera(home_view=False, wait=True)
+        self.frames.show(home_view=False, wait=True)
         if self.viewer is not None:
             self.viewer.show(self.frame.q)
         return self.frame
@@ -257,15 +239,15 @@ class ClickApp:
         :attr:`frame`: the next click is read from it (its depth, intrinsics and camera pose) and the
         needle goes from where it is to the clicked point. :meth:`refresh` (or any motion) returns to
         the live view. Returns a :class:`~rcm_edu.pipeline.ClickResult` saying what the image shows;
-        ``ok=False`` (and nothing changes) while the needle moves. ``wait=False`` (the page's toggle): where an
-        event loop runs, the frame is rendered off it and shown once rendered (:attr:`pending`).
+        ``ok=False`` (and nothing changes) while the needle moves. ``wait=False`` (the page's toggle): the frame
+        is rendered off the event loop and shown once rendered (:meth:`CameraFrames.show`).
         """
         self._check_open("look_from_home")
         refused = self._refusal_while_moving("look from home")
         if refused is not None:
             self.view.set_home_view(False)
             return refused
-        self._show_camera(home_view=True, wait=wait)
+        self.frames.show(home_view=True, wait=wait)
         return self._done("the image shows the view from the home pose (the needle has not moved): click any "
                           "target in it")
 
@@ -315,8 +297,7 @@ class ClickApp:
         """Rebuild the world with the scene of ``seed`` (default: the next seed), the robot where it is.
 
         Returns a :class:`~rcm_edu.pipeline.ClickResult` naming the new targets; ``ok=False`` (and nothing
-        changes) while the needle moves. ``wait=False`` (the page's button): the new frame as in
-        :meth:`look_from_home`."""
+        changes) while the needle moves. ``wait=False``: as in :meth:`look_from_home`."""
         self._check_open("new_targets")
         if seed is not None:
             seed = integer(seed, "seed", "ClickApp.new_targets")
@@ -328,12 +309,8 @@ class ClickApp:
         if self._own_sim:
             old.close()
         self._own_sim = True
-        self.view.marker = None
-        if self.viewer is not None:
-            self.viewer.set_targets(self.sim.scene.targets)
-            self.viewer.clear_mark()
-            self.viewer.clear_trail()
-        self._show_camera(home_view=False, wait=wait)
+        self.view.new_scene()
+        self.frames.show(home_view=False, wait=wait)
         names = ", ".join(t.name for t in self.sim.scene.targets)
         return self._done(f"new targets (scene seed {self.seed}): {names}")
 
@@ -342,7 +319,7 @@ class ClickApp:
 
         The size is checked (:func:`rcm_edu.validation.check_image_size`) before anything is rendered.
         Returns a :class:`~rcm_edu.pipeline.ClickResult`; ``ok=False`` (and nothing changes) while the needle moves.
-        ``wait=False`` (the page's menu): the new frame as in :meth:`look_from_home`.
+        ``wait=False``: as in :meth:`look_from_home`.
         """
         self._check_open("set_resolution")
         check_image_size(width, height, "ClickApp.set_resolution")
@@ -351,7 +328,7 @@ class ClickApp:
             return refused
         cam = self.sim.camera
         self.sim.camera = PinholeCamera.from_spec(CameraSpec(width, height, cam.fov_x_deg, cam.near, cam.far))
-        self._show_camera(home_view=False, wait=wait)
+        self.frames.show(home_view=False, wait=wait)
         return self._done(f"camera at {width}x{height} px, f = {self.sim.camera.fx:.1f} px")
 
     def add_panel(self, panel) -> None:
@@ -379,9 +356,7 @@ class ClickApp:
             return
         self._closed = True
         self.session.stop()
-        self._supersede()
-        if self._worker is not None:
-            self._worker.close()
+        self.frames.close()
         for panel in self._panels:
             panel.close()
         self._panels = []
@@ -400,91 +375,12 @@ class ClickApp:
     # -- private ------------------------------------------------------------------------------
 
     def _click(self, u, v, start: float, wait: bool):
-        if self.pending is not None:  # the image shows a preview: no frame to read the click from yet
+        if self.frames.pending is not None:  # the image shows a preview: no frame to read the click from yet
             return self.session.record(self.session.refused(PENDING_MESSAGE))
         try:
             return self.session.click(u, v, wait=wait, start=start)
         except InputError as exc:  # in the UI a malformed click is refused like any other, the robot where it is
             return self.session.record(self.session.refused(str(exc).removeprefix("plan_click: ")))
-
-    def _show_camera(self, home_view: bool, wait: bool) -> None:
-        """Show the camera's frame now (``home_view``: the one from the home pose): rendered here when ``wait``, or
-        where no event loop runs or no worker serves; otherwise asked of the worker and shown once rendered
-        (:attr:`pending`). Either way it supersedes a frame still pending."""
-        superseded = self._supersede()
-        worker = None if wait else self._page_worker()
-        if worker is None:
-            self.view.show(render_from(self.sim, self.sim.params.home) if home_view else self.sim.render(), home_view)
-            if superseded:
-                self.view.show_status()  # no longer "being rendered"
-            return
-        self._pending = asyncio.ensure_future(self._show_rendered(worker, home_view))
-        self.view.show_status()  # the image row says the frame is being rendered
-
-    async def _show_rendered(self, worker: RenderWorker, home_view: bool) -> Frame:
-        """Ask ``worker`` for the frame and show it: again if the robot has moved meanwhile (the frame shown is
-        the one at the robot's pose), here if the worker has stopped; the picture encoded off the loop too."""
-        sim = self.sim
-        try:
-            while True:
-                try:
-                    frame = await asyncio.wait_for(
-                        asyncio.wrap_future(worker.render(sim, sim.params.home if home_view else None)), WORKER_TIMEOUT)
-                except (TimeoutError, WorkerError) as exc:
-                    self._worker_failed(exc if isinstance(exc, WorkerError) else WorkerError(
-                        f"the render worker (process {worker.pid}) did not answer within {WORKER_TIMEOUT:g} s"))
-                    frame = render_from(sim, sim.params.home) if home_view else sim.render()
-                    break
-                if home_view or np.array_equal(frame.q, sim.q):
-                    break
-            mode = self.view.mode.value
-            picture = await asyncio.to_thread(self.view.picture, frame)
-        except (InputError, ClosedError) as exc:  # e.g. the sim closed by its owner meanwhile: say so, no traceback
-            self._pending = None
-            self.view.set_message(f"the camera's frame could not be shown: {exc}")
-            return None
-        self._pending = None
-        self.view.show(frame, home_view, picture if self.view.mode.value == mode else None)
-        self.view.show_status()  # no longer "being rendered"
-        return frame
-
-    def _page_worker(self) -> RenderWorker | None:
-        """The worker for the page's frames, started if need be; None where no event loop runs, with
-        ``worker=False``, or once it could not start or has stopped (:attr:`render_note` says why)."""
-        if not self._worker_wanted or _running_loop() is None:
-            return None
-        if self._worker is None:
-            try:
-                self._worker = RenderWorker()
-            except WorkerError as exc:
-                self._worker_failed(exc)
-        return self._worker
-
-    def _worker_failed(self, exc: WorkerError) -> None:  # stops the worker too
-        """From now on full frames render on the loop; the status panel says why."""
-        self._worker_wanted = False
-        if self._worker is not None:
-            self._worker.close()
-            self._worker = None
-        self.render_note = f"full frames render on the kernel's event loop (the page freezes while one renders): {exc}"
-        self.view.show_status()
-
-    def _supersede(self) -> bool:
-        """Cancel the frame pending, if any (a newer frame or a motion replaces it); whether one was."""
-        task, self._pending = self._pending, None
-        if task is None or task.done():
-            return False
-        if not task.get_loop().is_closed():
-            task.cancel()
-        return True
-
-    def _at_rest(self) -> None:
-        """A motion has ended (the session's ``on_finish``): the 3-D view and the camera's frame at rest, the one
-        the next click reads; off the loop when the motion ran as a task on it (the page's), else here."""
-        if self.viewer is not None:
-            self.viewer.show(self.sim.q)
-        task = self.session.task
-        self._show_camera(home_view=False, wait=task is None or task is not _current_task())
 
     def _refusal_while_moving(self, what: str) -> ClickResult | None:
         """The refusal of ``what`` while the needle moves (the status shows it); None while it rests."""
@@ -504,6 +400,114 @@ class ClickApp:
             message = f"ClickApp.{method}: the app's RCMSim is closed: make a new app (or give it an open sim)"
             self.view.set_message(message)  # a button or a click in the page raises into the kernel's log: say it here
             raise ClosedError(message)
+
+
+class CameraFrames:
+    """Where a :class:`ClickApp`'s full-resolution frames come from: rendered in the kernel, or, for the page, in a
+    :class:`~rcm_edu.render_worker.RenderWorker` off the event loop and shown once they arrive (the module
+    docstring says what the page shows meanwhile).
+
+    Attributes: ``note`` (why full frames render on the loop: the worker could not start or stopped; None
+    otherwise), ``worker`` (the worker, once started), ``pending`` (below).
+    """
+
+    def __init__(self, app: ClickApp, use_worker: bool):
+        self.app, self.note = app, None
+        self._wanted, self.worker = use_worker, None  # the worker: started where the page first needs it
+        self._pending: asyncio.Task | None = None  # showing the frame the page waits for
+
+    @property
+    def pending(self) -> asyncio.Task | None:
+        """The task that shows the frame the page waits for, rendered off the event loop (None when none is
+        pending). Await it for the :class:`Frame` shown; a newer frame or a motion cancels it."""
+        return self._pending if self._pending is not None and not self._pending.done() else None
+
+    def show(self, home_view: bool, wait: bool) -> None:
+        """Show the camera's frame now (``home_view``: the one from the home pose): rendered here when ``wait``, or
+        where no event loop runs or no worker serves; otherwise asked of the worker and shown once rendered
+        (:attr:`pending`). Either way it supersedes a frame still pending."""
+        superseded = self.supersede()
+        worker = None if wait else self.page_worker()
+        if worker is None:
+            self.app.view.show(_render_here(self.app.sim, home_view), home_view)
+            if superseded:
+                self.app.view.show_status()  # no longer "being rendered"
+            return
+        self._pending = asyncio.ensure_future(self._show_rendered(worker, home_view))
+        self.app.view.show_status()  # the image row says the frame is being rendered
+
+    async def _show_rendered(self, worker: RenderWorker, home_view: bool) -> Frame | None:
+        """Ask ``worker`` for the frame and show it: again if the robot has moved meanwhile (the frame shown is
+        the one at the robot's pose), here if the worker has stopped; the picture encoded off the loop too."""
+        sim, view = self.app.sim, self.app.view
+        try:
+            while True:
+                try:
+                    frame = await asyncio.wait_for(
+                        asyncio.wrap_future(worker.render(sim, sim.params.home if home_view else None)), WORKER_TIMEOUT)
+                except (TimeoutError, WorkerError) as exc:
+                    self._failed(exc if isinstance(exc, WorkerError) else WorkerError(
+                        f"the render worker (process {worker.pid}) did not answer within {WORKER_TIMEOUT:g} s"))
+                    frame = _render_here(sim, home_view)
+                    break
+                if home_view or np.array_equal(frame.q, sim.q):
+                    break
+            mode = view.mode.value
+            picture = await asyncio.to_thread(view.picture, frame)
+        except (InputError, ClosedError) as exc:  # e.g. the sim closed by its owner meanwhile: say so, no traceback
+            self._pending = None
+            view.set_message(f"the camera's frame could not be shown: {exc}")
+            return None
+        self._pending = None
+        view.show(frame, home_view, picture if view.mode.value == mode else None)  # re-encoded if the mode changed
+        view.show_status()  # no longer "being rendered"
+        return frame
+
+    def page_worker(self) -> RenderWorker | None:
+        """The worker for the page's frames, started if need be; None where no event loop runs, with
+        ``worker=False``, or once it could not start or has stopped (:attr:`note` says why)."""
+        if not self._wanted or _running_loop() is None:
+            return None
+        if self.worker is None:
+            try:
+                self.worker = RenderWorker()
+            except WorkerError as exc:
+                self._failed(exc)
+        return self.worker
+
+    def _failed(self, exc: WorkerError) -> None:
+        """From now on full frames render on the loop; the status panel says why."""
+        self._wanted = False
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
+        self.note = f"full frames render on the kernel's event loop (the page freezes while one renders): {exc}"
+        self.app.view.show_status()
+
+    def supersede(self) -> bool:
+        """Cancel the frame pending, if any (a newer frame or a motion replaces it); whether one was."""
+        task, self._pending = self._pending, None
+        if task is None or task.done():
+            return False
+        if not task.get_loop().is_closed():
+            task.cancel()
+        return True
+
+    def at_rest(self) -> None:
+        """A motion has ended (the session's ``on_finish``): the 3-D view and the camera's frame at rest, the one
+        the next click reads; off the loop when the motion ran as a task on it (the page's), else here."""
+        app = self.app
+        if app.viewer is not None:
+            app.viewer.show(app.sim.q)
+        task = app.session.task
+        self.show(home_view=False, wait=task is None or task is not _current_task())
+
+    def close(self) -> None:
+        """Cancel a frame pending and stop the worker (its process exits)."""
+        self.supersede()
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
 
 
 class ClickView:
@@ -572,6 +576,14 @@ class ClickView:
                        self.home_button, self.targets_button, self.speed_menu, self.resolution_menu, self.status,
                        title, controls, left, *panes[1:], self.widget.children[1], self.widget]
 
+    def new_scene(self) -> None:
+        """The app's sim has new targets: no clicked point marked; the 3-D view shows them, without the old trail."""
+        self.marker = None
+        if self.app.viewer is not None:
+            self.app.viewer.set_targets(self.session.sim.scene.targets)
+            self.app.viewer.clear_mark()
+            self.app.viewer.clear_trail()
+
     def enable(self, enabled: bool) -> None:
         """Enable the controls that would change the world (off while the needle moves)."""
         for control in (self.home_button, self.targets_button, self.resolution_menu, self.home_view_toggle):
@@ -601,7 +613,7 @@ class ClickView:
 
     def show_picture(self) -> None:
         """Show the frame on screen in the chosen mode (not while a new one is pending: the preview stays)."""
-        if self.session.frame is not None and self.app.pending is None:
+        if self.session.frame is not None and self.app.frames.pending is None:
             self.image.value = self.picture(self.session.frame)
 
     def set_message(self, message: str) -> None:
@@ -615,8 +627,8 @@ class ClickView:
         offline = viewer.offline if viewer is not None else None
         self.status.value = status_html(self._last or ClickResult(True, "click a target in the camera image"),
                                         session.state if session.busy else None, self.home_view, session.clicks,
-                                        session.frame, offline, pending=self.app.pending is not None,
-                                        render_note=self.app.render_note)
+                                        session.frame, offline, pending=self.app.frames.pending is not None,
+                                        render_note=self.app.frames.note)
         if offline and not self._view_off_shown:  # the 3-D view's server found dead: its note instead, once
             self._view_off_shown = True
             self.view3d.outputs = ()
@@ -628,7 +640,7 @@ class ClickView:
         if change["new"]:
             self.app.look_from_home(wait=False)
         else:
-            self.app._show_camera(home_view=False, wait=False)
+            self.app.frames.show(home_view=False, wait=False)
             self.set_message("the image shows the camera's view now")
 
     def on_start(self, plan: ClickPlan | None) -> None:
@@ -640,7 +652,7 @@ class ClickView:
         known = {"q_start": self.session.sim.q} if plan is None else plan_fields(plan)
         self.show_status(ClickResult(False, f"{self.session.state} ...", **known))
         self.enable(False)
-        self.app._supersede()  # a frame still pending would show a pose the needle is leaving
+        self.app.frames.supersede()  # a frame still pending would show a pose the needle is leaving
         self.set_home_view(False)  # the frames shown while moving are live ones
         self._next_live = -math.inf
 
@@ -685,6 +697,11 @@ class ClickView:
         """Close every widget (and the click listener)."""
         for widget in self._owned:
             widget.close()
+
+
+def _render_here(sim: RCMSim, home_view: bool) -> Frame:
+    """The camera's frame rendered in this process: from the home pose (``home_view``) or where the robot is."""
+    return render_from(sim, sim.params.home) if home_view else sim.render()
 
 
 def _running_loop() -> asyncio.AbstractEventLoop | None:

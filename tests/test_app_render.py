@@ -212,9 +212,9 @@ def test_a_click_in_the_page_renders_no_full_frame_in_the_kernel_and_the_frame_s
 
             ticking = asyncio.ensure_future(ticker())
             result = await asyncio.wait_for(app.handle_event(click_event(*red, first.camera)), WAIT)
-            pending = app.pending
+            pending = app.frames.pending
             seen = {"pending": pending is not None, "preview width": shown_width(app),
-                    "image": status_field(app, "image"), "frame": app.frame, "worker": app.worker}
+                    "image": status_field(app, "image"), "frame": app.frame, "worker": app.frames.worker}
             ticks.clear()
             q = sim.q
             refused = app.handle_event(click_event(*blue, first.camera))
@@ -226,7 +226,7 @@ def test_a_click_in_the_page_renders_no_full_frame_in_the_kernel_and_the_frame_s
 
         result, shown, seen = asyncio.run(scenario())
         assert result.ok, result.message
-        assert seen["worker"] is not None and app.render_note is None
+        assert seen["worker"] is not None and app.frames.note is None
         assert seen["pending"] and seen["image"] == "being rendered"
         assert seen["preview width"] == LIVE_WIDTH  # the last live preview stays until the frame arrives
         assert seen["frame"] is first  # app.frame is still the last frame shown
@@ -234,7 +234,7 @@ def test_a_click_in_the_page_renders_no_full_frame_in_the_kernel_and_the_frame_s
         assert seen["ticks while pending"] > 0  # the loop ran other tasks while the frame rendered elsewhere
         assert set(widths) == {LIVE_WIDTH}, widths  # previews only: no full frame rendered in the kernel
         sim.render = render
-        assert app.frame is shown and app.pending is None
+        assert app.frame is shown and app.frames.pending is None
         assert_same_frame(shown, sim.render())  # the frame at the robot's pose, exactly
         np.testing.assert_array_equal(shown.T_world_cam, sim.camera_pose())
         assert shown_width(app) == SMALL.width and status_field(app, "image") == "the camera now"
@@ -249,9 +249,9 @@ def test_a_frame_pending_when_the_robot_moves_is_asked_for_again_and_a_motion_su
 
         async def moved_meanwhile():
             app.view.home_view_toggle.value = True  # the page's toggle: the home pose's frame, off the loop
-            home = await asyncio.wait_for(app.pending, WAIT)
+            home = await asyncio.wait_for(app.frames.pending, WAIT)
             app.view.home_view_toggle.value = False  # back to the camera now: pending again
-            pending = app.pending
+            pending = app.frames.pending
             sim.reset(elsewhere)  # something moves the robot before the frame arrives (the worker read the old pose)
             return home, await asyncio.wait_for(pending, WAIT)
 
@@ -263,10 +263,10 @@ def test_a_frame_pending_when_the_robot_moves_is_asked_for_again_and_a_motion_su
 
         async def superseded():
             app.view.resolution_menu.value = (1280, 720)  # the page's menu: a new frame pending
-            pending = app.pending
+            pending = app.frames.pending
             task = app.session.home(wait=False)  # the home button: the motion supersedes it
             await asyncio.wait_for(task, WAIT)
-            last = app.pending
+            last = app.frames.pending
             return pending, await asyncio.wait_for(last, WAIT)
 
         pending, after_home = asyncio.run(superseded())
@@ -285,17 +285,17 @@ def test_the_app_falls_back_to_rendering_in_the_kernel_where_the_worker_cannot_s
 
             async def scenario(u=u, v=v, app=app):
                 result = await asyncio.wait_for(app.handle_event(click_event(u, v, app.frame.camera)), WAIT)
-                if app.pending is not None:
-                    await asyncio.wait_for(app.pending, WAIT)
+                if app.frames.pending is not None:
+                    await asyncio.wait_for(app.frames.pending, WAIT)
                 return result
 
             result = asyncio.run(scenario())
             assert result.ok, result.message
-            assert says in app.render_note and "kernel's event loop" in app.render_note, app.render_note
+            assert says in app.frames.note and "kernel's event loop" in app.frames.note, app.frames.note
             assert status_field(app, "renderer") == "in the kernel"
             row = app.status.value[app.status.value.index('data-field="renderer"'):]
             assert says in row[:row.index("</tr>")]  # the reason, in the panel
-            assert app.worker is None and app.pending is None
+            assert app.frames.worker is None and app.frames.pending is None
             assert_same_frame(app.frame, app.sim.render())
 
 
@@ -304,23 +304,23 @@ def test_a_worker_that_dies_is_replaced_by_in_process_rendering_and_the_app_clos
 
         async def start_and_kill():
             app.view.home_view_toggle.value = True
-            await asyncio.wait_for(app.pending, WAIT)  # the worker serves
-            pid = app.worker.pid
+            await asyncio.wait_for(app.frames.pending, WAIT)  # the worker serves
+            pid = app.frames.worker.pid
             os.kill(pid, signal.SIGKILL)
             wait_gone(pid)
             app.view.home_view_toggle.value = False
-            if app.pending is not None:
-                await asyncio.wait_for(app.pending, WAIT)
+            if app.frames.pending is not None:
+                await asyncio.wait_for(app.frames.pending, WAIT)
             return pid
 
         pid = asyncio.run(start_and_kill())
-        assert "has exited (code -9)" in app.render_note and app.worker is None
+        assert "has exited (code -9)" in app.frames.note and app.frames.worker is None
         assert_same_frame(app.frame, app.sim.render())
         assert gone(pid)
 
     async def started_with_the_app():  # where a loop runs (a kernel), the app starts its worker at once
         with ClickApp(viewer=False, camera=SMALL, speed=math.inf, live=False) as app:
-            return app.worker.pid
+            return app.frames.worker.pid
 
     pid = asyncio.run(started_with_the_app())
     assert gone(pid)
@@ -334,15 +334,15 @@ def test_a_worker_that_hangs_is_stopped_after_the_timeout_and_the_frame_rendered
 
         async def hang():
             app.view.home_view_toggle.value = True
-            await asyncio.wait_for(app.pending, WAIT)  # the worker serves
-            pid = app.worker.pid
+            await asyncio.wait_for(app.frames.pending, WAIT)  # the worker serves
+            pid = app.frames.worker.pid
             os.kill(pid, signal.SIGSTOP)
             app.view.home_view_toggle.value = False
-            shown = await asyncio.wait_for(app.pending, WAIT)
+            shown = await asyncio.wait_for(app.frames.pending, WAIT)
             return pid, shown
 
         pid, shown = asyncio.run(hang())
-        assert "did not answer within 1 s" in app.render_note, app.render_note
-        assert app.worker is None and app.frame is shown
+        assert "did not answer within 1 s" in app.frames.note, app.frames.note
+        assert app.frames.worker is None and app.frame is shown
         assert_same_frame(shown, app.sim.render())
         assert gone(pid)
