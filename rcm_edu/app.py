@@ -134,7 +134,8 @@ class ClickApp:
         default :func:`rcm_edu.ik`: a student's IK with the same signature drives the app.
     worker : bool
         Render the full frames the page asks for in a :class:`~rcm_edu.render_worker.RenderWorker` process, off
-        the event loop (:class:`CameraFrames`). False, or where none can start: on the loop.
+        the event loop (:class:`CameraFrames`; started with the first motion or control used in a kernel). False,
+        or where none can start: on the loop.
 
     Attributes
     ----------
@@ -195,7 +196,6 @@ class ClickApp:
         self.widget, self.status = self.view.widget, self.view.status  # what a page and tests read
         self.refresh()
         self.view.show_status()  # the panel and its labels from the start: the layout does not move later
-        self.frames.page_worker()  # where a loop runs (a kernel) the worker boots while the student looks at the page
 
     # -- public -------------------------------------------------------------------------------
 
@@ -502,6 +502,13 @@ class CameraFrames:
         task = app.session.task
         self.show(home_view=False, wait=task is None or task is not _current_task())
 
+    def motion_starts(self) -> None:
+        """A motion begins: a frame still pending would show a pose the needle is leaving (cancelled); where an
+        event loop runs (a kernel), the worker is started now if need be, so that it boots while the needle moves
+        (a page that is never clicked costs no process)."""
+        self.supersede()
+        self.page_worker()
+
     def close(self) -> None:
         """Cancel a frame pending and stop the worker (its process exits)."""
         self.supersede()
@@ -652,7 +659,7 @@ class ClickView:
         known = {"q_start": self.session.sim.q} if plan is None else plan_fields(plan)
         self.show_status(ClickResult(False, f"{self.session.state} ...", **known))
         self.enable(False)
-        self.app.frames.supersede()  # a frame still pending would show a pose the needle is leaving
+        self.app.frames.motion_starts()
         self.set_home_view(False)  # the frames shown while moving are live ones
         self._next_live = -math.inf
 

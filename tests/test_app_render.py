@@ -318,11 +318,15 @@ def test_a_worker_that_dies_is_replaced_by_in_process_rendering_and_the_app_clos
         assert_same_frame(app.frame, app.sim.render())
         assert gone(pid)
 
-    async def started_with_the_app():  # where a loop runs (a kernel), the app starts its worker at once
+    async def first_motion_starts_it():  # in a kernel the first motion starts the worker: it boots meanwhile
         with ClickApp(viewer=False, camera=SMALL, speed=math.inf, live=False) as app:
-            return app.frames.worker.pid
+            assert app.frames.worker is None  # a page never clicked costs no process
+            task = app.session.home(wait=False)
+            pid = app.frames.worker.pid
+            await asyncio.wait_for(task, WAIT)
+            return pid
 
-    pid = asyncio.run(started_with_the_app())
+    pid = asyncio.run(first_motion_starts_it())
     assert gone(pid)
 
 
