@@ -179,7 +179,7 @@ def live_rows():
         preview = apps["worker"].view.preview_camera()
         view = view_matrix(sim.camera_pose())
 
-        def bare(cam):
+        def bare(cam, view=view):
             return lambda: pybullet.getCameraImage(cam.width, cam.height, view, projection_matrix(cam),
                                                    renderer=pybullet.ER_TINY_RENDERER, physicsClientId=sim.client)
 
@@ -196,7 +196,8 @@ def live_rows():
                 stats[name]["final"].append(shown[name][-1] - end)  # the last image is the full frame
                 for key in ("gap", "wall", "cpu"):
                     stats[name][key].append(times[key])
-            bare_full.append(median_time(bare(sim.camera), repeat=1))
+            # at the pose the final frames were rendered from (both apps clicked the same target): the same picture
+            bare_full.append(median_time(bare(sim.camera, view_matrix(sim.camera_pose())), repeat=1))
         t_preview, t_full = median_time(bare(preview), repeat=7), float(np.median(bare_full))
         pss = psutil.Process(apps["worker"].frames.worker.pid).memory_full_info().pss
     finally:
@@ -230,7 +231,7 @@ def live_rows():
             note=f"a {HEARTBEAT * 1e3:g} ms sleep; wall time: it counts waits for a core, and spans two steps of a "
                  "motion that is behind time"),
         Row("app", "end of the motion to the 1280x720 frame on screen (worker render, shared memory, JPEG, widget)",
-            "timing", final * 1e3, "ms", baseline="bare getCameraImage at 1280x720", ratio=final / t_full,
+            "timing", final * 1e3, "ms", baseline="bare getCameraImage at 1280x720, same pose", ratio=final / t_full,
             **spread(after["final"], 1e3), note=f"goal: ratio <= 1.3; rendered on the loop (worker=False): "
                                                  f"{final_before * 1e3:.0f} ms, ratio {final_before / t_full:.2f}"),
         Row("app", "render worker's memory (PSS), 1280x720 frames", "memory", pss / 2**20, "MB",

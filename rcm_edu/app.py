@@ -496,11 +496,10 @@ class CameraFrames:
     def at_rest(self) -> None:
         """A motion has ended (the session's ``on_finish``): the 3-D view and the camera's frame at rest, the one
         the next click reads; off the loop when the motion ran as a task on it (the page's), else here."""
-        app = self.app
+        app, task = self.app, self.app.session.task
+        self.show(home_view=False, wait=task is None or task is not _current_task())  # first: it renders meanwhile
         if app.viewer is not None:
             app.viewer.show(app.sim.q)
-        task = app.session.task
-        self.show(home_view=False, wait=task is None or task is not _current_task())
 
     def motion_starts(self) -> None:
         """A motion begins: a frame still pending would show a pose the needle is leaving (cancelled); where an
@@ -670,12 +669,18 @@ class ClickView:
         A preview that took longer than the period (a busy machine) waits a quarter as long again after its end,
         so the physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed.
         The preview is not the session's frame: clicks are refused while the needle moves, and the full-size
-        frame is rendered at rest (``on_finish``).
+        frame is rendered at rest (``on_finish``). In a motion's task the 3-D view is updated in a callback of its
+        own (meshcat's round trip takes 4 to 10 ms), so that no one callback holds the loop for physics, the preview
+        and the 3-D view.
         """
         if not self.app.live:
             return
         if self.app.viewer is not None:
-            self.app.viewer.show(self.session.sim.q)
+            task = self.session.task
+            if task is not None and task is _current_task():  # the page's motion, a task on the loop
+                task.get_loop().call_soon(self._show_3d, self.session.sim.q)
+            else:
+                self.app.viewer.show(self.session.sim.q)
         start = clock()
         if start < self._next_live:
             return
@@ -683,6 +688,11 @@ class ClickView:
                                          self.session.sim, self.marker))
         took = clock() - start
         self._next_live = start + max(LIVE_PERIOD, 1.25 * took)
+
+    def _show_3d(self, q: np.ndarray) -> None:
+        """The 3-D view at ``q``, unless the app has closed meanwhile."""
+        if self.image.comm is not None:  # the widgets are closed with the app (and its viewer)
+            self.app.viewer.show(q)
 
     def preview_camera(self) -> PinholeCamera:
         """The live preview's camera: the sim's, scaled to :data:`LIVE_WIDTH` px wide (never enlarged)."""
