@@ -705,7 +705,7 @@ def check_pivot(student_pivot, n: int = 20):
     >>> check_pivot(lambda n, d, p: np.mean(p - d[:, None] * n, axis=0)).ok
     False
     """
-    from .exercises import _run  # the course's one checker loop: a student's exception is reported, not raised
+    from .exercises.core import run_cases  # the course's checker loop: a student's exception is reported
 
     rng = np.random.default_rng(71)
     noise = 3e-4
@@ -728,7 +728,7 @@ def check_pivot(student_pivot, n: int = 20):
         n_dir = np.repeat(directions, 3, axis=0)
         d = rng.uniform(0.05, 0.25, len(n_dir))
         cases.append((f"case {i}", lambda c=centre, o=offset, nd=n_dir, dd=d: case(c, o, nd, dd)))
-    return _run("check_pivot", cases, "4 sigma of the true centre")
+    return run_cases("check_pivot", cases, "4 sigma of the true centre")
 
 
 def check_tip_spread(student_spread, n: int = 50):
@@ -743,7 +743,7 @@ def check_tip_spread(student_spread, n: int = 50):
     >>> check_tip_spread(lambda J, s: float(np.sum(np.linalg.norm(J, axis=0) * s))).ok
     False
     """
-    from .exercises import _run
+    from .exercises.core import run_cases
 
     rng = np.random.default_rng(72)
 
@@ -759,4 +759,4 @@ def check_tip_spread(student_spread, n: int = 50):
         k = int(rng.integers(2, 14))
         J, s = rng.normal(0.0, 1e-3, (3, k)), rng.uniform(0.1, 2.0, k)
         cases.append((f"case {i}", lambda J=J, s=s: case(J, s)))
-    return _run("check_tip_spread", cases, "1e-09 relative")
+    return run_cases("check_tip_spread", cases, "1e-09 relative")

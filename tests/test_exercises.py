@@ -5,6 +5,7 @@ import pytest
 
 from rcm_edu import RCMParams, exercises, fk, ik, jacobian, jog, tip_position
 from rcm_edu.camera import focal_length_px
+from rcm_edu.control import pd_gains, step_metrics
 
 
 def seed_fk(q, l1):
@@ -169,7 +170,7 @@ def test_checker_passes_a_right_answer_and_fails_a_wrong_one(checker, right, wro
 def test_seed_ik_fails_exactly_the_targets_with_positive_x():
     result = exercises.check_ik(seed_ik)
     # The checker's targets: the seed's atan(y/x) is wrong exactly where the tip's x > 0.
-    from rcm_edu.exercises import _random_poses
+    from rcm_edu.exercises.core import random_poses as _random_poses
     from rcm_edu.kinematics import tip_position
 
     targets = tip_position(_random_poses(result.n_cases, RCMParams(), seed=21))
@@ -347,7 +348,7 @@ def test_seed_intrinsics_in_pixel_to_camera_fail_all_but_the_principal_point():
 
 def test_pixel_to_camera_cases_are_checked_against_projection():
     # The oracle: a point in front of the camera projects to (u, v) with z as its third coordinate.
-    cam = exercises._cameras(32, 10)[3]
+    cam = exercises.nb03_camera._cameras(32, 10)[3]
     p = np.array([0.05, -0.02, 0.4])
     u, v = cam.camera_to_pixel(p)
     np.testing.assert_allclose(right_pixel_to_camera(u, v, 0.4, cam.K), p, atol=1e-15)
@@ -378,15 +379,16 @@ def test_linearize_depth_cases_round_trip_through_the_projection_matrix():
 def test_settling_time_reference_matches_the_continuous_closed_form():
     # The checker's reference (the package, linear between 1 ms samples) against the exact last exit of the
     # continuous closed-form response from the band, found by bisection.
-    for label, t, y, target, band, wn, zeta in exercises._step_cases(40, seed=51):
-        want = exercises.step_metrics(t, y, target, band=band).settling_time
+    for label, t, y, target, band, wn, zeta in exercises.nb05_control._step_cases(40, seed=51):
+        want = step_metrics(t, y, target, band=band).settling_time
         if not np.isfinite(want):
             assert np.abs(y[-1] - target) > band * abs(target - y[0]), label
             continue
         y0, step = y[0], target - y[0]
 
         def gap(s, y0=y0, step=step, wn=wn, zeta=zeta, target=target, band=band):
-            return abs(y0 + step * exercises._second_order_step(np.array(s), wn, zeta) - target) - band * abs(step)
+            response = exercises.nb05_control._second_order_step(np.array(s), wn, zeta)
+            return abs(y0 + step * response - target) - band * abs(step)
 
         i = np.nonzero(np.abs(y - target) > band * abs(step))[0][-1]
         lo, hi = t[i], t[i + 1]
@@ -397,9 +399,9 @@ def test_settling_time_reference_matches_the_continuous_closed_form():
 
 
 def test_settling_time_cases_include_overshoot_and_logs_that_never_settle():
-    cases = exercises._step_cases(40, seed=51)
-    overshoots = [exercises.step_metrics(t, y, g, band=b).overshoot for _, t, y, g, b, *_ in cases]
-    never = [not np.isfinite(exercises.step_metrics(t, y, g, band=b).settling_time) for _, t, y, g, b, *_ in cases]
+    cases = exercises.nb05_control._step_cases(40, seed=51)
+    overshoots = [step_metrics(t, y, g, band=b).overshoot for _, t, y, g, b, *_ in cases]
+    never = [not np.isfinite(step_metrics(t, y, g, band=b).settling_time) for _, t, y, g, b, *_ in cases]
     assert sum(o > 0.05 for o in overshoots) >= 15 and sum(o == 0 for o in overshoots) >= 3
     assert sum(never) == 4
     # A downward step, so that a sign slip shows.
@@ -448,7 +450,7 @@ def test_wrong_damping_formulas_fail_and_report_the_loop_they_make():
 def test_pd_gains_reference_gives_the_closed_loop_its_poles():
     # Oracle: the roots of m s^2 + Kd s + Kp are -zeta wn +- wn sqrt(zeta^2 - 1).
     for m, wn, zeta in [(0.031, 30.8, 1.0), (2e-4, 80.0, 0.7), (0.5, 10.0, 1.4)]:
-        kp, kd = exercises.pd_gains(m, wn, zeta)
+        kp, kd = pd_gains(m, wn, zeta)
         poles = np.sort_complex(np.roots([m, float(kd), float(kp)]))
         want = np.sort_complex(-zeta * wn + wn * np.sqrt(complex(zeta**2 - 1)) * np.array([-1, 1]))
         np.testing.assert_allclose(poles, want, rtol=1e-6)
@@ -465,7 +467,7 @@ def test_raw_theta1_fails_at_the_seam_first():
 def test_decoders_that_lose_the_quadrant_or_read_the_radius_fail():
     # atan(s / c) is off by a half turn exactly where cos theta1 < 0 (the checker's poses, seed 64).
     result = exercises.check_decode_joints(lambda y: np.array([np.arctan(y[0] / y[1]), y[2], y[3]]))
-    theta1 = exercises._random_poses(result.n_cases, RCMParams(), seed=64)[:, 0]
+    theta1 = exercises.core.random_poses(result.n_cases, RCMParams(), seed=64)[:, 0]
     assert len(result.failures) == int((np.cos(theta1) < 0).sum())
     # arcsin(s) also trusts |(s, c)| = 1, which a network's output never is: every case fails.
     result = exercises.check_decode_joints(lambda y: np.array([np.arcsin(np.clip(y[0], -1, 1)), y[2], y[3]]))
