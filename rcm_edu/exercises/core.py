@@ -83,7 +83,6 @@ def p_label(p) -> str:
     return f"p = ({p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f}) m"
 
 
-
 def same_as_package(what: str, ours, package, atol: float) -> CheckResult:
     """Whether a notebook's own derivation ``ours`` equals the package's result ``package`` within ``atol``.
 
