@@ -21,7 +21,7 @@ whether an answer is the student's own or hands the work to rcm_edu (``grading/`
 from .answers import ANSWERS, CHECKERS, adopt, package_functions_used
 from .core import CheckResult, same_as_package
 from .nb01_fk import check_axis_distance, check_fk, check_is_rotation
-from .nb02_ik import check_ik, check_jacobian
+from .nb02_ik import check_ik, check_ik_branches, check_jacobian
 from .nb03_camera import check_intrinsics, check_linearize_depth, check_pixel_to_camera
 from .nb04_click import check_click_to_world, check_css_to_pixel, check_plan_click
 from .nb04b_teleop import check_camera_velocity, check_damped_rate, check_dead_zone
@@ -43,6 +43,7 @@ __all__ = [
     "check_encode_joints",
     "check_fk",
     "check_ik",
+    "check_ik_branches",
     "check_intrinsics",
     "check_is_rotation",
     "check_jacobian",

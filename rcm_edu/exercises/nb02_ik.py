@@ -116,6 +116,135 @@ derivative itself, by hand (exact up to rounding)
                 "1e-13 per entry")
 
 
+#: Exercise 2.3's limits: motor B may tip the needle past the vertical, to 150 deg below the horizontal (theta1 and d
+#: as the robot's). Exercise-local: :class:`~rcm_edu.params.RCMParams` keeps ``cos theta2 >= 0``, the robot's contract.
+WIDE_THETA2_LIMITS = (np.radians(-150.0), np.radians(-10.0))
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` wrapped into [-pi, pi)."""
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)
+
+
+def _all_branches(p: np.ndarray, l1: float, limits: np.ndarray) -> list[np.ndarray]:
+    """Every ``q`` within ``limits`` that puts the tip at ``p`` (off the vertical axis): the checker's own count.
+
+    With ``d > 0`` the tip fixes ``d``, ``sin theta2`` and ``|cos theta2| = rho / d``; the sign of ``cos theta2`` picks
+    the branch, and ``theta1`` follows from ``(x, y) = -d cos theta2 (cos theta1, sin theta1)``.
+    """
+    x, y, z = p
+    rho, d = np.hypot(x, y), float(np.linalg.norm(p - [0.0, 0.0, l1]))
+    found = []
+    for sign in (1.0, -1.0):  # cos theta2 > 0, then < 0
+        theta2 = float(np.arctan2(z - l1, sign * rho))
+        theta1 = float(np.arctan2(-sign * y, -sign * x))
+        for turn in (-2 * np.pi, 0.0, 2 * np.pi):
+            q = np.array([theta1 + turn, theta2, d])
+            if np.all(q >= limits[:, 0] - 1e-9) and np.all(q <= limits[:, 1] + 1e-9):
+                found.append(q)
+    return found
+
+
+def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
+    return abs(_wrap(a[0] - b[0])) < 1e-7 and abs(a[1] - b[1]) < 1e-7 and abs(a[2] - b[2]) < 1e-9
+
+
+def _outside_note(q: np.ndarray, limits: np.ndarray) -> str | None:
+    """Which joint of ``q`` is outside ``limits``, by how much and the likely reason; None when ``q`` is inside."""
+    outside = (q < limits[:, 0] - 1e-9) | (q > limits[:, 1] + 1e-9)
+    if not outside.any():
+        return None
+    j = int(np.argmax(outside))
+    scale, unit = (1e3, "mm") if j == 2 else (180 / np.pi, "deg")
+    text = (f"{JOINT_NAMES[j]} = {scale * q[j]:.1f} {unit} is outside [{scale * limits[j, 0]:.1f}, "
+            f"{scale * limits[j, 1]:.1f}] {unit}")
+    if j == 0:
+        text += ": wrap theta1 + 180 deg back into [-180, 180] deg"
+    elif j == 1 and -np.pi / 2 <= _wrap(q[1]) <= np.pi / 2 and limits[1, 1] < -np.pi / 2:
+        text += ": that is the branch cos theta2 > 0, which these limits exclude"
+    elif j == 1 and limits[1, 0] <= _wrap(q[1]) <= limits[1, 1]:
+        text += f" (it is {scale * _wrap(q[1]):.1f} deg a turn away: wrap it)"
+    elif j == 1:
+        text += ": return only the branches the limits allow"
+    elif q[2] < 0:
+        text += ": insertion is a distance, d > 0"
+    else:
+        text += ": the target is out of the needle's reach, so no row is the answer"
+    return text
+
+
+def _deg_label(q: np.ndarray) -> str:
+    return f"(theta1, theta2, d) = ({np.degrees(q[0]):+.1f} deg, {np.degrees(q[1]):+.1f} deg, {q[2]:.3f} m)"
+
+
+def check_ik_branches(student_branches: Callable[[np.ndarray, float, np.ndarray], np.ndarray],
+                      n: int = 300) -> CheckResult:
+    """Exercise 2.3: ``student_branches(p, l1, limits)`` returns every joint vector ``q`` (one per row, any order,
+    shape (k, 3); k = 0 when there is none) that puts the tip at ``p`` (world frame, m) within ``limits`` (3x2: rad,
+    rad, m, one row (low, high) per joint).
+
+    Graded by what the answer achieves, not by one formula: each row must put the tip on ``p`` (1e-9 m) and lie within
+    the limits, no pose may come twice, and every solution must be there. The limits are the robot's, the wide
+    :data:`WIDE_THETA2_LIMITS` (theta2 from -150 to -10 deg: two branches where theta2 is below -30 deg, one above),
+    and limits that exclude the usual branch (theta2 from -170 to -95 deg), on targets off the vertical axis, and a few
+    out of reach (no solution).
+
+    >>> from rcm_edu import ik
+    >>> only_one = lambda p, l1, limits: [ik(p, RCMParams(l1=l1))]
+    >>> print(check_ik_branches(only_one).failures[0])
+    case 0: p = (+0.054, -0.271, +0.112) m, theta2 limits [-150, -10] deg: found 1 of the 2 solutions: missing \
+(theta1, theta2, d) = (-78.8 deg, -145.8 deg, 0.334 m), the branch cos theta2 < 0 (the needle past the vertical), \
+which these limits allow
+    """
+    params = RCMParams()
+    rng = np.random.default_rng(23)
+    robot = params.limits
+    wide = robot.copy()
+    wide[1] = WIDE_THETA2_LIMITS
+    flipped = robot.copy()
+    flipped[1] = np.radians([-170.0, -95.0])
+    sets = ((wide, "[-150, -10]"), (robot, "[-90, -10]"), (flipped, "[-170, -95]"))
+
+    def case(p, limits):
+        want = _all_branches(p, params.l1, limits)
+        got = np.asarray(student_branches(p.copy(), params.l1, limits.copy()), dtype=float)
+        if got.size == 0:
+            got = got.reshape(0, 3)
+        if got.ndim != 2 or got.shape[1] != 3:
+            return f"answered shape {got.shape}, should be (k, 3): one row (theta1, theta2, d) per solution"
+        matched = []
+        for q in got:
+            miss = float(np.linalg.norm(tip_position(q, params) - p)) if np.all(np.isfinite(q)) else np.inf
+            if not miss < 1e-9:
+                return f"the row {_deg_label(q)} puts the tip {miss:.3g} m away"
+            note = _outside_note(q, limits)
+            if note is not None:
+                return f"the row {_deg_label(q)} reaches the tip, but {note}"
+            twin = next((k for k, w in enumerate(want) if _same_pose(q, w)), None)
+            if twin in matched:
+                return f"the solution {_deg_label(q)} comes twice"
+            matched.append(twin)
+        missing = [w for k, w in enumerate(want) if k not in matched]
+        if not missing:
+            return None
+        w = missing[0]
+        which = ("cos theta2 < 0 (the needle past the vertical)" if np.cos(w[1]) < 0 else
+                 "cos theta2 > 0 (the usual one)")
+        return (f"found {len(got)} of the {len(want)} solutions: missing {_deg_label(w)}, the branch {which}, "
+                f"which these limits allow")
+
+    cases = []
+    poses = random_poses(n, params, seed=21)
+    poses[:, 1] = rng.uniform(np.radians(-89.0), np.radians(-10.0), n)  # off the vertical, where theta1 is free
+    targets = tip_position(poses, params)
+    for i, p in enumerate(targets):
+        if i % 25 == 24:  # out of reach: beyond the stroke
+            p = params.remote_centre + (p - params.remote_centre) * 0.5 / np.linalg.norm(p - params.remote_centre)
+        limits, text = sets[i % 3]
+        cases.append((f"case {i}: {p_label(p)}, theta2 limits {text} deg", lambda p=p, lim=limits: case(p, lim)))
+    return run_cases("check_ik_branches", cases, "1e-09 m")
+
+
 # -- the package's answers, with the exercises' signatures
 
 
@@ -129,6 +258,8 @@ def _ik_answer(p, l1):
 ANSWERS: dict[str, Callable] = {
     "check_ik": _ik_answer,
     "check_jacobian": lambda q: jacobian(q),
+    "check_ik_branches": lambda p, l1, limits: np.array(_all_branches(np.asarray(p, dtype=float), l1,
+                                                                      np.asarray(limits, dtype=float))).reshape(-1, 3),
 }
 
-__all__ = ["check_ik", "check_jacobian"]
+__all__ = ["check_ik", "check_ik_branches", "check_jacobian"]

@@ -1,0 +1,107 @@
+"""The checkers added for notebooks 01-03 in course v2: a right answer passes, a valid alternative passes, and the
+plausible wrong answers fail with a message that names the mistake."""
+
+import numpy as np
+import pytest
+
+from rcm_edu import RCMParams, exercises, ik, tip_position
+
+
+def wrap(angle):
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def both_branches(p, l1, limits):
+    """By hand: cos theta2 = +rho/d or -rho/d; theta1 from (x, y) = -d cos theta2 (cos theta1, sin theta1)."""
+    x, y, z = p
+    rho, d = np.hypot(x, y), np.linalg.norm(np.asarray(p) - [0, 0, l1])
+    rows = []
+    for sign in (1, -1):
+        q = np.array([np.arctan2(-sign * y, -sign * x), np.arctan2(z - l1, sign * rho), d])
+        if np.all(q >= limits[:, 0]) and np.all(q <= limits[:, 1]):
+            rows.append(q)
+    return np.array(rows).reshape(-1, 3)
+
+
+def by_symmetry(p, l1, limits):
+    """A valid alternative: the usual branch, then its mirror (theta1 + 180 deg, -180 deg - theta2), as a list of
+    tuples in the opposite order, with theta1 wrapped by hand."""
+    x, y, z = p
+    d = float(np.linalg.norm(np.asarray(p) - [0, 0, l1]))
+    if not limits[2, 0] <= d <= limits[2, 1]:
+        return []
+    t1, t2 = np.arctan2(-y, -x), np.arctan2(z - l1, np.hypot(x, y))
+    mirror = (float(wrap(t1 + np.pi)), float(-np.pi - t2), d)
+    rows = [mirror, (float(t1), float(t2), d)]
+    return [r for r in rows if limits[1, 0] <= r[1] <= limits[1, 1]]
+
+
+def test_branches_right_answer_and_a_valid_alternative_pass():
+    assert exercises.check_ik_branches(both_branches).ok
+    assert exercises.check_ik_branches(by_symmetry).ok
+    assert exercises.check_ik_branches(exercises.ANSWERS["check_ik_branches"]).ok
+
+
+def test_the_answer_reaches_every_target_within_the_limits_and_finds_both_branches_on_the_wide_limits():
+    # The checker's own count, against an independent oracle: sample joint space on the wide limits densely and see
+    # that each target's solutions are the ones the answer returns (tip reached, limits respected).
+    limits = RCMParams().limits
+    limits[1] = exercises.nb02_ik.WIDE_THETA2_LIMITS
+    rng = np.random.default_rng(5)
+    q = rng.uniform(limits[:, 0], limits[:, 1], size=(200, 3))
+    q[:, 1] = np.where(np.abs(q[:, 1] + np.pi / 2) < 0.02, -1.0, q[:, 1])  # off the vertical
+    for qi, p in zip(q, tip_position(q), strict=True):
+        rows = exercises.ANSWERS["check_ik_branches"](p, 0.3, limits)
+        assert np.allclose(tip_position(rows), p, atol=1e-12)
+        assert np.all(rows >= limits[:, 0] - 1e-12) and np.all(rows <= limits[:, 1] + 1e-12)
+        assert any(np.allclose([wrap(r[0] - qi[0]), r[1] - qi[1], r[2] - qi[2]], 0, atol=1e-9) for r in rows)
+        mirror_inside = limits[1, 0] <= -np.pi - qi[1] <= limits[1, 1]
+        assert len(rows) == 1 + mirror_inside
+
+
+def package_branch_only(p, l1, limits):
+    return [ik(p, RCMParams(l1=l1))]
+
+
+def no_wrap(p, l1, limits):
+    q = ik(p, RCMParams(l1=l1))
+    return [q, [q[0] + np.pi, -np.pi - q[1], q[2]]]
+
+
+def ignores_limits(p, l1, limits):
+    q = ik(p, RCMParams(l1=l1))
+    return [q, [wrap(q[0] + np.pi), -np.pi - q[1], q[2]]]
+
+
+def twice(p, l1, limits):
+    q = both_branches(p, l1, limits)
+    return np.vstack([q, q[:1]])
+
+
+def reflected_theta2(p, l1, limits):
+    """theta2 -> 180 deg - theta2 (a turn away from the allowed -180 deg - theta2)."""
+    q = ik(p, RCMParams(l1=l1))
+    return [q, [wrap(q[0] + np.pi), np.pi - q[1], q[2]]]
+
+
+@pytest.mark.parametrize(("wrong", "named"), [
+    (package_branch_only, "found 1 of the 2 solutions: missing"),
+    (no_wrap, "wrap theta1 + 180 deg back into [-180, 180] deg"),
+    (ignores_limits, "return only the branches the limits allow"),
+    (twice, "comes twice"),
+    (reflected_theta2, "a turn away: wrap it"),
+])
+def test_branches_wrong_answers_fail_naming_the_mistake(wrong, named):
+    result = exercises.check_ik_branches(wrong)
+    assert not result.ok
+    assert any(named in f for f in result.failures), result.message
+
+
+def test_branches_a_target_out_of_reach_wants_no_row():
+    def no_reach_check(p, l1, limits):
+        x, y, z = p
+        t1, t2 = np.arctan2(-y, -x), np.arctan2(z - l1, np.hypot(x, y))
+        return [[t1, t2, np.linalg.norm(np.asarray(p) - [0, 0, l1])]] if limits[1, 0] <= t2 <= limits[1, 1] else []
+
+    result = exercises.check_ik_branches(no_reach_check)
+    assert any("out of the needle's reach" in f for f in result.failures), result.message
