@@ -105,3 +105,60 @@ def test_branches_a_target_out_of_reach_wants_no_row():
 
     result = exercises.check_ik_branches(no_reach_check)
     assert any("out of the needle's reach" in f for f in result.failures), result.message
+
+
+# -- exercise 3.1: graded by what the point achieves (its depth, its pixel), the mistake named
+
+
+def right_pixel_to_camera(u, v, z, K):
+    return z * np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
+
+
+def inverse_k_pixel_to_camera(u, v, z, K):
+    """A valid alternative: the inverse of K applied to the homogeneous pixel."""
+    return z * (np.linalg.inv(K) @ np.array([u, v, 1.0]))
+
+
+def test_pixel_to_camera_right_and_by_the_inverse_of_k_pass():
+    assert exercises.check_pixel_to_camera(right_pixel_to_camera).ok
+    assert exercises.check_pixel_to_camera(inverse_k_pixel_to_camera).ok
+
+
+def along_the_ray(u, v, z, K):
+    ray = right_pixel_to_camera(u, v, 1.0, K)
+    return z * ray / np.linalg.norm(ray)
+
+
+def y_up(u, v, z, K):
+    return right_pixel_to_camera(u, v, z, K) * [1, -1, 1]
+
+
+def u_v_swapped(u, v, z, K):
+    return z * np.array([(v - K[0, 2]) / K[0, 0], (u - K[1, 2]) / K[1, 1], 1.0])
+
+
+def seed_typed_in(u, v, z, K):
+    return z * np.array([(u - 640) / 277, (v - 360) / 277, 1.0])
+
+
+@pytest.mark.parametrize(("wrong", "named"), [
+    (along_the_ray, "the depth was taken as the distance along the pixel's ray"),
+    (y_up, "y is flipped"),
+    (u_v_swapped, "u and v are swapped"),
+    (seed_typed_in, "the depth is right, but the point images at"),
+])
+def test_pixel_to_camera_wrong_answers_fail_naming_what_the_point_misses(wrong, named):
+    result = exercises.check_pixel_to_camera(wrong)
+    assert not result.ok
+    assert named in result.failures[0], result.message
+
+
+def test_pixel_to_camera_report_gives_the_pixel_the_wrong_point_images_at():
+    # An independent oracle for the reported pixel: project the wrong point with the camera's own projection.
+    from rcm_edu import PinholeCamera
+
+    cam = PinholeCamera.from_spec()
+    text = exercises.nb03_camera._what_the_point_misses(seed_typed_in(847.0, 131.0, 0.3, cam.K), 847.0, 131.0, 0.3,
+                                                         cam)
+    u_seen, v_seen = cam.camera_to_pixel(seed_typed_in(847.0, 131.0, 0.3, cam.K))
+    assert f"({u_seen:.2f}, {v_seen:.2f}) px" in text

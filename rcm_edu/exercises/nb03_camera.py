@@ -32,13 +32,16 @@ def check_pixel_to_camera(student_pixel_to_camera: Callable[[float, float, float
     pixel ``(u, v)`` with metric depth ``z`` (m, along the optical axis), for intrinsics ``K`` (3x3, px).
 
     Cases: the rendering camera and 9 others (other sizes, non-square pixels, off-centre
-    principal points), sub-pixel clicks anywhere on the image, depths from 0.05 to 2 m.
+    principal points), sub-pixel clicks anywhere on the image, depths from 0.05 to 2 m. A point passes when it lies
+    within 1e-9 m of the one seen there; a failure says what the point misses: its depth z (naming the distance
+    along the ray), or its pixel, where it images through ``K`` (naming a flipped y, swapped u and v).
 
     >>> check_pixel_to_camera(lambda u, v, z, K: z * np.linalg.solve(K, [u, v, 1.0]))
     PASS check_pixel_to_camera: all 200 cases within 1e-09 m
     >>> ray_length = lambda u, v, z, K: z * (r := np.linalg.solve(K, [u, v, 1.0])) / np.linalg.norm(r)
-    >>> check_pixel_to_camera(ray_length).ok  # depth taken as the distance along the ray
-    False
+    >>> print(check_pixel_to_camera(ray_length).failures[0].split("off by ")[1])
+    0.188 m: the point's depth (its z, along the optical axis) is 1.1964 m, should be 1.3618 m: the depth was taken \
+as the distance along the pixel's ray
     """
     rng = np.random.default_rng(31)
     cams = _cameras(32, 10)
@@ -51,7 +54,8 @@ def check_pixel_to_camera(student_pixel_to_camera: Callable[[float, float, float
         err = float(np.linalg.norm(got - want))
         if err < 1e-9:
             return None
-        return f"(u, v) = ({u:.1f}, {v:.1f}) px, z = {z:.3f} m, camera {cam.width}x{cam.height}: off by {err:.3g} m"
+        where = f"(u, v) = ({u:.1f}, {v:.1f}) px, z = {z:.3f} m, camera {cam.width}x{cam.height}: off by {err:.3g} m"
+        return f"{where}: {_what_the_point_misses(got, u, v, z, cam)}"
 
     cases = []
     for i in range(n):
@@ -60,6 +64,25 @@ def check_pixel_to_camera(student_pixel_to_camera: Callable[[float, float, float
         z = rng.uniform(0.05, 2.0)
         cases.append((f"case {i}", lambda c=cam, u=float(u), v=float(v), z=float(z): case(c, u, v, z)))
     return run_cases("check_pixel_to_camera", cases, "1e-09 m")
+
+
+def _what_the_point_misses(got: np.ndarray, u: float, v: float, z: float, cam: PinholeCamera) -> str:
+    """What a wrong deprojection ``got`` (m, optical frame) fails to achieve: its depth z, or its pixel (u, v)."""
+    if not np.all(np.isfinite(got)):
+        return "the point is not finite"
+    if abs(got[2] - z) >= 1e-9:
+        text = f"the point's depth (its z, along the optical axis) is {got[2]:.4f} m, should be {z:.4f} m"
+        ray = np.linalg.norm(cam.pixel_to_camera(u, v, 1.0))
+        if abs(got[2] * ray - z) < 1e-9:
+            text += ": the depth was taken as the distance along the pixel's ray"
+        return text
+    u_got, v_got = cam.K[0, 0] * got[0] / got[2] + cam.K[0, 2], cam.K[1, 1] * got[1] / got[2] + cam.K[1, 2]
+    text = f"the depth is right, but the point images at ({u_got:.2f}, {v_got:.2f}) px, not at the click"
+    if abs(u_got - u) < 1e-6 and abs(v_got - (2 * cam.cy - v)) < 1e-6:
+        text += ": y is flipped (the optical frame's y points down the image, as v does)"
+    elif abs(u_got - v) < 1e-6 and abs(v_got - u) < 1e-6:
+        text += ": u and v are swapped (u is the column, along x)"
+    return text
 
 
 _K_ENTRIES = {(0, 0): "fx", (1, 1): "fy", (0, 2): "cx", (1, 2): "cy"}
