@@ -162,3 +162,48 @@ def test_pixel_to_camera_report_gives_the_pixel_the_wrong_point_images_at():
                                                          cam)
     u_seen, v_seen = cam.camera_to_pixel(seed_typed_in(847.0, 131.0, 0.3, cam.K))
     assert f"({u_seen:.2f}, {v_seen:.2f}) px" in text
+
+
+# -- exercise 1.2: a failure says which part of W_C T is wrong
+
+
+def geometric_fk(q, l1):
+    """A valid alternative: the frame built from the needle's direction, no matrix chain. z along the needle (the
+    spherical coordinates of notebook 01), x horizontal, y = z x x; the tip d along z from the remote centre."""
+    t1, t2, d = q
+    z = np.array([-np.cos(t1) * np.cos(t2), -np.sin(t1) * np.cos(t2), np.sin(t2)])
+    x = np.array([-np.sin(t1), np.cos(t1), 0.0])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = [0.0, 0.0, l1] + d * z
+    return T
+
+
+def seed_printed_fk(q, l1):
+    t1, t2, d = q
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    W_A = np.array([[c1, -s1, 0, 0], [s1, c1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    A_B = np.array([[c2, -s2, 0, 0], [0, 0, 2, 0], [-s1, -c2, 0, l1], [0, 0, 0, 1]])  # as transcribed
+    B_C = np.array([[0, 0, -1, -d], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])
+    return W_A @ A_B @ B_C
+
+
+def frame_c_turned(q, l1):
+    """The tip right, frame C turned half a turn about its z axis (x and y negated)."""
+    T = geometric_fk(q, l1)
+    T[:3, :2] *= -1
+    return T
+
+
+def test_fk_a_geometric_construction_passes():
+    assert exercises.check_fk(geometric_fk).ok
+
+
+@pytest.mark.parametrize(("wrong", "named"), [
+    (seed_printed_fk, "its rotation block is no rotation"),
+    (frame_c_turned, "the tip is right, the orientation is not"),
+    (lambda q, l1: geometric_fk(q, 0.0), "the orientation is right, the tip is 300.0 mm off"),  # l1 forgotten
+])
+def test_fk_wrong_answers_fail_naming_the_wrong_part(wrong, named):
+    result = exercises.check_fk(wrong)
+    assert not result.ok and all(named in f for f in result.failures), result.message

@@ -47,17 +47,47 @@ def check_is_rotation(student_is_rotation: Callable[[np.ndarray], bool]) -> Chec
 def check_fk(student_fk: Callable[[np.ndarray, float], np.ndarray], n: int = 200) -> CheckResult:
     """Exercise 1.2: ``student_fk(q, l1)`` returns ``W_C T`` (4x4) for one pose.
 
+    A failure says which part is wrong: a block that is no rotation (the seed's printed ``A_B T``), the orientation
+    only, or the tip only (by how much).
+
     >>> check_fk(lambda q, l1: fk(q, RCMParams(l1=l1)))
     PASS check_fk: all 200 cases within 1e-09 per entry
+    >>> tip_from_the_table = lambda q, l1: fk(q, RCMParams(l1=l1)) - np.outer(np.eye(4)[2], [0, 0, 0, l1])
+    >>> print(check_fk(tip_from_the_table).failures[0].split(": ", 2)[2])
+    largest entry error 0.3: the orientation is right, the tip is 300.0 mm off
     """
     params = RCMParams()
 
     def case(q):
-        err = np.abs(np.asarray(student_fk(q.copy(), params.l1), dtype=float) - fk(q, params)).max()
-        return None if err < 1e-9 else f"{q_label(q)}: largest entry error {err:.3g}"
+        got = np.asarray(student_fk(q.copy(), params.l1), dtype=float)
+        if got.shape != (4, 4):
+            return f"{q_label(q)}: answered shape {got.shape}, should be (4, 4)"
+        want = fk(q, params)
+        err = np.abs(got - want).max()
+        if err < 1e-9:
+            return None
+        return f"{q_label(q)}: largest entry error {err:.3g}: {_what_the_pose_misses(got, want)}"
 
     poses = random_poses(n, params, seed=11)
     return run_cases("check_fk", [(f"case {i}", lambda q=q: case(q)) for i, q in enumerate(poses)], "1e-09 per entry")
+
+
+def _what_the_pose_misses(got: np.ndarray, want: np.ndarray) -> str:
+    """Which part of a wrong ``W_C T`` is wrong: a block that is no rotation, the orientation, the tip, the last row."""
+    R = got[:3, :3]
+    if not np.all(np.isfinite(got)):
+        return "the matrix is not finite"
+    if not np.allclose(got[3], [0, 0, 0, 1], atol=1e-9):
+        return "the last row of a homogeneous transform is (0, 0, 0, 1)"
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or abs(np.linalg.det(R) - 1) > 1e-9:
+        return ("its rotation block is no rotation (R^T R != I or det R != 1), as with the seed's printed A_B T: "
+                "test each factor with is_rotation")
+    tip_off = float(np.linalg.norm(got[:3, 3] - want[:3, 3]))
+    if np.abs(R - want[:3, :3]).max() < 1e-9:
+        return f"the orientation is right, the tip is {1e3 * tip_off:.1f} mm off"
+    if tip_off < 1e-9:
+        return "the tip is right, the orientation is not (frame C's axes: z along the needle)"
+    return f"the tip is {1e3 * tip_off:.1f} mm off and the orientation is wrong"
 
 
 def check_axis_distance(student_distance: Callable[[np.ndarray, np.ndarray], float], n: int = 200) -> CheckResult:
