@@ -10,6 +10,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..control import pd_gains, step_metrics
+from ..params import RCMParams
 from .core import CheckResult, run_cases
 
 
@@ -156,6 +157,106 @@ def check_pd_gains(student_pd_gains: Callable[[float, float, float], tuple[float
     return run_cases("check_pd_gains", cases, "relative 1e-09")
 
 
+#: The payloads (kg at the tip, unknown to the controllers' model) :func:`check_payload_controller` runs each move with.
+PAYLOADS = (0.0, 0.02)
+#: How many seeded 0.1 m moves (:func:`rcm_edu.control.random_moves`, seed 2026) :func:`check_payload_controller` runs.
+PAYLOAD_MOVES = 4
+
+
+def _diagnose(spec_result, payload: float, command_kind: str) -> str:
+    """What a failed move says about the controller: the spec's verdict, then the concept it points to."""
+    text = spec_result.message.replace("fails the specification: ", "")
+    if command_kind != "JointEfforts":
+        return (f"{text}, but command(step) returned {command_kind}: write the control law as joint efforts "
+                "(ctl.JointEfforts(tau)); PyBullet's own servo (ctl.PositionTarget) is not a controller you build")
+    if spec_result.peak_effort_ratio > 1.0 - 1e-9:
+        return (f"{text}: an effort sits at its actuator's limit, so the loop is no longer the linear one the gains "
+                "were designed for (gains too stiff for these motors?)")
+    if payload == 0.0 and spec_result.overshoot > 0.02:
+        return (f"{text}: with the exact model and no payload a computed-torque loop follows the reference; an "
+                "overshoot here means the feed-forward qdd_ref is missing (that is PD) or the damping is too low "
+                "(zeta >= 0.78 for 2 %)")
+    if spec_result.settling_time == np.inf and spec_result.tip_error > 1e-4:
+        if payload:
+            return (f"{text}: the tip stops {1e3 * spec_result.tip_error:.3f} mm short: the payload is a constant "
+                    "load the model does not know, so an error is left where Kp e balances it; only integral action "
+                    "(Ki times the integral of e) removes it")
+        return (f"{text}: the tip stops {1e3 * spec_result.tip_error:.3f} mm short without any payload: is the "
+                "model's inverse dynamics (its gravity) in the law?")
+    if payload:
+        return (f"{text}: the payload sags the tip at the start and the integral overshoots catching up: a stiffer "
+                "loop (higher wn) or a faster integral pole (higher Ki) reacts before the error grows")
+    return f"{text}: too slow: raise wn (Kp = wn^2, Kd = 2 zeta wn per unit inertia)"
+
+
+class _Recording:
+    """The student's controller, remembering the kind of command it last returned (for the diagnosis)."""
+
+    def __init__(self, controller):
+        self.controller, self.name, self.kind = controller, controller.name, "JointEfforts"
+
+    def reset(self):
+        self.controller.reset()
+
+    def command(self, step):
+        command = self.controller.command(step)
+        self.kind = type(command).__name__
+        return command
+
+
+def check_payload_controller(student_controller: Callable[[], object]) -> CheckResult:
+    """Exercise 5.2: ``student_controller()`` makes a controller (the :class:`rcm_edu.control.Controller` protocol:
+    ``name``, ``reset()``, ``command(step)`` returning :class:`~rcm_edu.control.JointEfforts`) that meets
+    :data:`rcm_edu.control.SPEC` on seeded 0.1 m moves with and without a 20 g payload at the tip.
+
+    Graded by what it achieves, not by its formula: each of :data:`PAYLOAD_MOVES` moves
+    (:func:`rcm_edu.control.random_moves`, seed 2026, each a shortest quintic within the motors' limits, held 0.6 s)
+    runs under PyBullet's physics with each of :data:`PAYLOADS` (the controllers' model does not know the payload),
+    and :meth:`rcm_edu.control.Specification.check` judges it: settling time, overshoot, effort limits, joint limits.
+    Many gains pass. One controller object runs every case, so ``reset()`` must clear its state. A failure gives the
+    spec's verdict and the concept it points to (no integral action, no feed-forward, gains too soft or too stiff).
+
+    >>> from rcm_edu import control as ctl
+    >>> check_payload_controller(lambda: ctl.ComputedTorque(*ctl.pid_gains(1.0, 150.0, 1.0, 75.0)))
+    PASS check_payload_controller: all 8 cases within SPEC (0.6 s to 0.1 mm, 2 % overshoot, effort limits)
+    >>> no_integral = check_payload_controller(lambda: ctl.ComputedTorque(*ctl.pd_gains(1.0, 150.0, 1.0)))
+    >>> print(no_integral.failures[0].split("short: ")[1][:49])
+    the payload is a constant load the model does not
+    >>> print(check_payload_controller(ctl.BuiltinPosition).failures[0].split(", but ")[1][:56])
+    command(step) returned PositionTarget: write the control
+    """
+    from .. import control
+    from ..kinematics import ik, tip_position
+    from ..scene import Scene, default_scene
+    from ..sim import RCMSim
+
+    params = RCMParams()
+    tolerance = "SPEC (0.6 s to 0.1 mm, 2 % overshoot, effort limits)"
+    made = []
+    first = run_cases("check_payload_controller", [("making your controller", lambda: made.append(
+        control.check_controller(student_controller(), "your controller", "check_payload_controller")))], tolerance)
+    if not first.ok:
+        return first
+    recording = _Recording(made[0])
+    moves = control.random_moves(PAYLOAD_MOVES, seed=2026, params=params)
+    with RCMSim(params, scene=Scene(default_scene().table, ())) as sim:
+        v_lim, a_lim = control.velocity_limits(), sim.acceleration_limits()
+
+        def case(q0, p1, payload):
+            sim.set_payload(payload)
+            sim.reset(q0)
+            trajectory = control.quintic(q0, ik(p1, params, q_ref=q0), v_max=v_lim, a_max=a_lim)
+            result = control.SPEC.check(sim.run(trajectory, recording, hold=0.6), p1, tip_position(q0, params), params)
+            if result.ok and recording.kind == "JointEfforts":
+                return None
+            return _diagnose(result, payload, recording.kind)
+
+        cases = [(f"move {k}{' with 20 g at the tip' if payload else ''}",
+                  lambda q0=q0, p1=p1, m=payload: case(q0, p1, m))
+                 for payload in PAYLOADS for k, (q0, p1) in enumerate(moves)]
+        return run_cases("check_payload_controller", cases, tolerance)
+
+
 # -- the package's answers, with the exercises' signatures
 
 
@@ -165,10 +266,19 @@ def _settling_answer(t, y, target, band):
     return settling_time(t, np.asarray(y) - target, band * abs(target - y[0]))
 
 
+def _payload_controller_answer():
+    """Computed torque with integral action, stiffer than the package's default (which the payload case fails):
+    wn = 150 rad/s, critically damped, the integral pole at wn / 2."""
+    from ..control import ComputedTorque, pid_gains
+
+    return ComputedTorque(*pid_gains(1.0, 150.0, 1.0, 75.0), name="computed torque, wn = 150 rad/s")
+
+
 #: For each checker here, the package's answer with the exercise's signature.
 ANSWERS: dict[str, Callable] = {
     "check_settling_time": _settling_answer,
     "check_pd_gains": lambda m, wn, zeta: tuple(float(g) for g in pd_gains(m, wn, zeta)),
+    "check_payload_controller": _payload_controller_answer,
 }
 
-__all__ = ["check_pd_gains", "check_settling_time"]
+__all__ = ["check_payload_controller", "check_pd_gains", "check_settling_time"]

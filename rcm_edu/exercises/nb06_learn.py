@@ -1,4 +1,4 @@
-"""Checkers for ``notebooks/06_learned_ik.ipynb``: the learned IK: encodings, the task error.
+"""Checkers for ``notebooks/06_learned_ik.ipynb``: the learned IK: the workspace sampler, encodings, the task error.
 
 Each takes the student's function and returns a :class:`~rcm_edu.exercises.CheckResult` (see :mod:`rcm_edu.exercises`).
 """
@@ -19,6 +19,117 @@ def _vector(x, size: int, what: str) -> np.ndarray:
     if got.shape != (size,):
         raise ValueError(f"{what} has shape {got.shape}, should be ({size},)")
     return got
+
+
+#: Samples :func:`check_workspace_sampler` draws, and the Kolmogorov-Smirnov distance it allows: the critical
+#: value at the 1e-4 level for that many samples, ``sqrt(ln(2 / 1e-4) / (2 n))``, about 0.016.
+SAMPLER_DRAWS = 20_000
+KS_LIMIT = float(np.sqrt(np.log(2 / 1e-4) / (2 * SAMPLER_DRAWS)))
+
+
+def ks_distance(u: np.ndarray) -> float:
+    """The Kolmogorov-Smirnov distance of the samples ``u`` from the uniform distribution on [0, 1].
+
+    >>> round(ks_distance(np.array([0.1, 0.4, 0.6, 0.9])), 3)
+    0.15
+    """
+    u = np.sort(np.asarray(u, dtype=float))
+    n = len(u)
+    ranks = np.arange(1, n + 1) / n
+    return float(max(np.max(ranks - u), np.max(u - (ranks - 1 / n))))
+
+
+def _sampler_readings(q: np.ndarray, lim: np.ndarray) -> dict[str, tuple[np.ndarray, tuple]]:
+    """For each coordinate, its CDF under uniform-in-volume (should be uniform on [0, 1]) and under common mistakes."""
+    (a1, b1), (a2, b2), (a3, b3) = lim
+    t1, t2, d = q.T
+    return {
+        "theta1": ((t1 - a1) / (b1 - a1), ()),
+        "theta2": ((np.sin(t2) - np.sin(a2)) / (np.sin(b2) - np.sin(a2)),
+                   (("theta2 uniform between its limits: a band of elevation holds volume in proportion to cos theta2 "
+                     "(dV = d^2 cos theta2 dd dtheta2 dtheta1), so sin theta2 must be uniform",
+                     (t2 - a2) / (b2 - a2)),)),
+        "d": ((d**3 - a3**3) / (b3**3 - a3**3),
+              (("d uniform between its limits: that crowds the samples near the remote centre; a shell at d holds "
+                "volume in proportion to d^2, so d^3 must be uniform", (d - a3) / (b3 - a3)),
+               ("d^2 uniform: that is the density of a disc's area (r dr); a volume's is d^2 dd, so d^3 must be "
+                "uniform", (d**2 - a3**2) / (b3**2 - a3**2)))),
+    }
+
+
+def check_workspace_sampler(student_sampler: Callable[[int, np.ndarray, np.random.Generator], np.ndarray]
+                            ) -> CheckResult:
+    """Exercise 6.1: ``student_sampler(n, limits, rng)`` returns ``n`` poses ``(theta1, theta2, d)`` (rad, rad, m),
+    shape (n, 3), whose tips are uniform in the reachable volume; ``limits`` is (3, 2), the rows theta1, theta2, d,
+    and ``rng`` a :class:`numpy.random.Generator` to draw from.
+
+    Graded by the distribution, so any exact sampler passes (inverse CDF in any order, rejection sampling):
+    :data:`SAMPLER_DRAWS` poses, all inside the limits; each coordinate's CDF under the uniform volume,
+    ``(theta1 - a) / (b - a)``, ``(sin theta2 - sin a) / (sin b - sin a)``, ``(d^3 - a^3) / (b^3 - a^3)``,
+    must be uniform on [0, 1] by the Kolmogorov-Smirnov distance (at most :data:`KS_LIMIT`); and the three must be
+    independent (a chi-square over the 27 cells of their tertiles against the product of their own shares, at most
+    52.4, the 1e-4 level of its 20 degrees of freedom).
+    A failure names the mistake it matches (``d`` or ``theta2`` uniform, ``d^2`` uniform, one draw reused).
+
+    >>> def by_inverse_cdf(n, limits, rng):
+    ...     (a1, b1), (a2, b2), (a3, b3) = limits
+    ...     return np.column_stack([rng.uniform(a1, b1, n), np.arcsin(rng.uniform(np.sin(a2), np.sin(b2), n)),
+    ...                             np.cbrt(rng.uniform(a3**3, b3**3, n))])
+    >>> check_workspace_sampler(by_inverse_cdf)
+    PASS check_workspace_sampler: all 5 cases within KS distance 0.016, chi-square 52.4 (27 cells)
+    >>> by_joints = lambda n, limits, rng: rng.uniform(limits[:, 0], limits[:, 1], size=(n, 3))
+    >>> print(check_workspace_sampler(by_joints).failures[-1])
+    d: KS distance 0.33 from the volume's distribution (at most 0.016): d uniform between its limits: that crowds \
+the samples near the remote centre; a shell at d holds volume in proportion to d^2, so d^3 must be uniform
+    """
+    lim = RCMParams().limits
+    n = SAMPLER_DRAWS
+    drawn = []
+
+    def draw():
+        q = np.asarray(student_sampler(n, lim.copy(), np.random.default_rng(67)), dtype=float)
+        if q.shape != (n, 3):
+            return f"answered shape {q.shape}, should be ({n}, 3)"
+        if not np.isfinite(q).all():
+            return "some poses are not finite numbers"
+        past = np.maximum(lim[:, 0] - q, q - lim[:, 1]).max(axis=0)
+        if past.max() > 1e-12:
+            k = int(np.argmax(past))
+            return (f"{('theta1', 'theta2', 'd')[k]} leaves its limits by up to {past[k]:.3g}: every pose must be "
+                    "reachable")
+        drawn.append(q)
+        return None
+
+    def coordinate(name):
+        if not drawn:
+            return "no samples to judge (see above)"
+        cdf, mistakes = _sampler_readings(drawn[0], lim)[name]
+        distance = ks_distance(cdf)
+        if distance <= KS_LIMIT:
+            return None
+        text = f"KS distance {distance:.2g} from the volume's distribution (at most {KS_LIMIT:.2g})"
+        for what, reading in mistakes:
+            if ks_distance(reading) <= KS_LIMIT:
+                return f"{text}: {what}"
+        return text
+
+    def independence():
+        if not drawn:
+            return "no samples to judge (see above)"
+        cdfs = [np.clip(_sampler_readings(drawn[0], lim)[k][0], 0, 1 - 1e-12) for k in ("theta1", "theta2", "d")]
+        cells = np.floor(3 * np.array(cdfs)).astype(int)
+        counts = np.bincount(cells[0] * 9 + cells[1] * 3 + cells[2], minlength=27).reshape(3, 3, 3)
+        shares = [np.bincount(c, minlength=3) / n for c in cells]  # each coordinate's own tertile shares
+        expected = n * np.einsum("i,j,k->ijk", *shares)  # independence: the product of the three
+        chi2 = float(((counts - expected) ** 2 / np.maximum(expected, 1e-12)).sum())
+        if chi2 <= 52.4:
+            return None
+        return (f"chi-square {chi2:.0f} over the 27 cells (at most 52.4): each coordinate is right on its own but they "
+                "are not independent; draw a fresh uniform number for each (one draw reused?)")
+
+    cases = [("drawing the poses", draw), ("independence", independence)]
+    cases[1:1] = [(name, lambda name=name: coordinate(name)) for name in ("theta1", "theta2", "d")]
+    return run_cases("check_workspace_sampler", cases, f"KS distance {KS_LIMIT:.2g}, chi-square 52.4 (27 cells)")
 
 
 def check_encode_joints(student_encode: Callable[[np.ndarray], np.ndarray], n: int = 200) -> CheckResult:
@@ -136,11 +247,21 @@ def _learn(name: str) -> Callable:
     return answer
 
 
+def _sampler_answer(n, limits, rng):
+    """:func:`rcm_edu.learn.sample_workspace` on these limits, its seed drawn from ``rng``."""
+    from ..learn import sample_workspace
+
+    (a1, b1), (a2, b2), (a3, b3) = np.asarray(limits, dtype=float)
+    params = RCMParams(theta1_limits=(a1, b1), theta2_limits=(a2, b2), d_limits=(a3, b3))
+    return sample_workspace(n, params, seed=int(rng.integers(2**32))).q
+
+
 #: For each checker here, the package's answer with the exercise's signature.
 ANSWERS: dict[str, Callable] = {
+    "check_workspace_sampler": _sampler_answer,
     "check_encode_joints": _learn("encode_joints"),
     "check_decode_joints": _learn("decode_joints"),
     "check_task_error": lambda q, p, l1: float(_learn("task_errors")(q, p, RCMParams(l1=l1))),
 }
 
-__all__ = ["check_decode_joints", "check_encode_joints", "check_task_error"]
+__all__ = ["check_decode_joints", "check_encode_joints", "check_task_error", "check_workspace_sampler"]
