@@ -103,7 +103,7 @@ def caster_rows(sim, frame):
     return [timing_row("camera", f"exact scene caster, {len(rays)} rays (cast_rays)", exact,
                        "pybullet rayTestBatch, same rays", ray_test, unit_scale=1e3, unit="ms", repeat=5,
                        note="boxes by slabs, the sphere by its quadratic, vectorised numpy; rayTest is off by up to "
-                            "~30 mm at box edges (notebook 03)")]
+                            "~30 mm at box edges (notebook 03x)")]
 
 
 def ik_rows(sim):

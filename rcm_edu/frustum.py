@@ -4,7 +4,7 @@ The renderer's side of the camera, apart from the pinhole maths of :mod:`rcm_edu
 any camera model, a real one included, shares). PyBullet takes a view and a projection matrix
 as 16 floats each in column-major order (``np.reshape(P, (4, 4), order="F")`` is the matrix).
 The OpenGL camera frame has x right, y up and looks down -z; the optical frame has x right,
-y down, z forward. Measured for TinyRenderer (``notebooks/03_camera.ipynb``): a projection ``P``
+y down, z forward. Measured for TinyRenderer (``notebooks/03x_renderer.ipynb``): a projection ``P``
 renders the principal point ``cx = (W/2)(1 - P[0,2])``, ``cy = (H/2)(1 + P[1,2]) - 1`` in OpenCV
 pixel indices. Pure numpy; :mod:`rcm_edu.sim` hands these matrices to ``pybullet.getCameraImage``.
 """
@@ -51,7 +51,7 @@ def pinhole_from_projection(projection, width: int, height: int) -> PinholeCamer
     """The camera that PyBullet's TinyRenderer renders with an OpenGL ``projection`` matrix, ``width x height`` px.
 
     ``projection`` is the 16 floats PyBullet hands over (column-major). Measured for
-    TinyRenderer (``notebooks/03_camera.ipynb``): ``fx = P[0,0] W/2``, ``fy = P[1,1] H/2``,
+    TinyRenderer (``notebooks/03x_renderer.ipynb``): ``fx = P[0,0] W/2``, ``fy = P[1,1] H/2``,
     ``cx = (W/2)(1 - P[0,2])``, ``cy = (H/2)(1 + P[1,2]) - 1``; near and far from
     ``P[2,2] = -(f+n)/(f-n)``, ``P[2,3] = -2fn/(f-n)``. A symmetric frustum therefore gives
     ``(W/2, H/2 - 1)``, half a pixel off the image centre in each axis. A (4, 4) array must be

@@ -2,7 +2,7 @@
 
 One source of numbers for every consumer: :mod:`rcm_edu.sim` builds PyBullet bodies from
 it and :mod:`rcm_edu.viz` draws the same shapes in meshcat. :func:`cast_rays` intersects
-rays with it exactly (``notebooks/03_camera.ipynb`` derives it). World frame {W}, metres; the
+rays with it exactly (``notebooks/03x_renderer.ipynb`` derives it). World frame {W}, metres; the
 table top is the plane z = 0.
 """
 

@@ -169,7 +169,7 @@ def test_camera_rays_meet_the_first_surface_on_their_way():
 
 def test_cast_rays_agrees_with_pybullets_ray_test_within_its_known_error():
     """rayTest (Bullet's iterative convex cast) is off by up to a millimetre or so on small shapes
-    (``notebooks/03_camera.ipynb``); on the table it is exact."""
+    (``notebooks/03x_renderer.ipynb``); on the table it is exact."""
     from rcm_edu import RCMSim
 
     rng = np.random.default_rng(1)
