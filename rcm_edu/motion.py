@@ -12,6 +12,7 @@ yields the simulated time every ``chunk`` physics steps, so a caller can render 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -130,69 +131,85 @@ def run_steps(sim: RCMSim, trajectory, controller, hold: float = 0.3, time_step:
     if limits.shape != (3,) or (limits <= 0).any():
         raise InputError(f"{where}: effort_limits must be 3 values > 0, got {limits}")
     dt = real(time_step, "time_step", where, low=1e-4, high=0.01, unit="s")
-    return _steps(sim, trajectory, controller, hold, dt, limits, chunk, where)
+    t = dt * np.arange(int(math.ceil((duration + hold) / dt - 1e-9)) + 1)
+    return _steps(sim, t, _reference(trajectory, t, where), controller, dt, limits, chunk, where)
 
 
-def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: np.ndarray, chunk: int, where: str):
-    """The generator of :func:`run_steps`, on checked arguments (``dt`` is the time step, s).
+def _reference(trajectory, t: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``trajectory(t)`` at every step time ``t`` (s) of the motion, checked once, before it: ``(q_ref, qd_ref,
+    qdd_ref)``, each a finite float array of shape ``(len(t), 3)``, else :class:`~rcm_edu.errors.InputError`."""
+    reference = trajectory(t)
+    if not (isinstance(reference, tuple) and len(reference) == 3):
+        raise InputTypeError(f"{where}: trajectory(t) must return a tuple (q, qd, qdd), got {type(reference).__name__}")
+    checked = []
+    for name, x in zip(("q", "qd", "qdd"), reference, strict=True):
+        x = as_vectors(x, f"trajectory(t)'s {name}", where=where)
+        if x.shape != (len(t), 3):
+            raise InputError(f"{where}: trajectory(t)'s {name} must have shape ({len(t)}, 3) for the {len(t)} step "
+                             f"times t, got shape {x.shape}")
+        checked.append(x)
+    return tuple(checked)
+
+
+def _inverse_dynamics_on_floats(model):
+    """``model.inverse_dynamics`` (a :class:`~rcm_edu.sim.RobotModel`) on 3 Python floats each, without its
+    per-call checks: PyBullet's ``calculateInverseDynamics`` on the model's body. For a loop whose inputs are
+    checked already (the trajectory before the motion, the joints as PyBullet reads them)."""
+    return functools.partial(pybullet.calculateInverseDynamics, model.robot_id, physicsClientId=model.client)
+
+
+def _steps(sim: RCMSim, t: np.ndarray, reference, controller, dt: float, limits: np.ndarray, chunk: int,
+           where: str):
+    """The generator of :func:`run_steps`, on checked arguments: ``t`` the step times (s), ``reference`` the
+    trajectory there (checked), ``dt`` the time step (s).
 
     The loop does per step only what the physics needs: read the joints, ask the controller, apply its
-    command, step. Python floats where numpy would only add its overhead to 3 numbers; the joints' states kept as
-    Python floats and turned into arrays once, after the motion; the tip computed from them then.
+    command, step. A controller with ``command_on_floats`` (:meth:`rcm_edu.control.ComputedTorque.command_on_floats`,
+    :class:`~rcm_edu.control.PDGravity`'s too) is asked on Python floats, the reference taken from lists made
+    once: no :class:`~rcm_edu.control.ControlStep` or :class:`~rcm_edu.control.JointEfforts` to build and check
+    at every step. Any other controller gets ``command(ControlStep)``. The joints' states kept as Python floats
+    and turned into arrays once, after the motion; the tip computed from them then.
     """
     cid, body, joints, tip_link = sim.client, sim.robot_id, list(sim.joint_indices), sim.tip_link
-    n = int(math.ceil((trajectory.duration + hold) / dt - 1e-9))
-    t = dt * np.arange(n + 1)
-    q_ref, qd_ref, qdd_ref = trajectory(t)
-    times, model, high = t.tolist(), sim.model, limits.tolist()
-    (lo0, lo1, lo2), (hi0, hi1, hi2) = (-limits).tolist(), high
+    get_states, send, step = pybullet.getJointStates, pybullet.setJointMotorControlArray, pybullet.stepSimulation
+    torque_control = pybullet.TORQUE_CONTROL
+    n, times, high = len(t) - 1, t.tolist(), limits.tolist()
+    q_ref, qd_ref, qdd_ref = reference
     qs, qds, applied = [], [], []  # per step: the joints and their velocities as PyBullet reads them, the efforts
     tip_steps, tip_measured = [], []
     previous_step = pybullet.getPhysicsEngineParameters(physicsClientId=cid)["fixedTimeStep"]
     pybullet.setPhysicsEngineParameter(fixedTimeStep=dt, physicsClientId=cid)
-    motors_on = True  # PyBullet's motors (the hold's servo): TORQUE_CONTROL adds to them unless switched off
     try:
         controller.reset()
+        on_floats = getattr(controller, "command_on_floats", None)
+        fast = None if on_floats is None else on_floats(_inverse_dynamics_on_floats(sim.model), dt, high)
+        if fast is not None:
+            r_q, r_qd, r_qdd = q_ref.tolist(), qd_ref.tolist(), qdd_ref.tolist()
+        # PyBullet's motors (the hold's servo): TORQUE_CONTROL adds to them unless switched off (VELOCITY_CONTROL
+        # with force 0); a PositionTarget switches them on again
+        motors_on = _motors_off(sim) if fast is not None else True
         for k in range(n + 1):
-            (q0, qd0, *_), (q1, qd1, *_), (q2, qd2, *_) = pybullet.getJointStates(body, joints, physicsClientId=cid)
-            qs.append((q0, q1, q2))
-            qds.append((qd0, qd1, qd2))
+            s0, s1, s2 = get_states(body, joints, physicsClientId=cid)
+            q, qd = (s0[0], s1[0], s2[0]), (s0[1], s1[1], s2[1])
+            qs.append(q)
+            qds.append(qd)
             if k % chunk == 0 or k == n:
                 tip_steps.append(k)
                 tip_measured.append(pybullet.getLinkState(body, tip_link, computeForwardKinematics=True,
                                                           physicsClientId=cid)[4])
-            if k % chunk == 0:  # before this step's command: closed here, the motion leaves none pending
-                yield times[k]
-            if k == n:  # no step follows the last state, so no command: PyBullet would apply it later
-                applied.append(applied[-1] if k else [0.0] * 3)
-                break
-            command = controller.command(control.ControlStep(
-                times[k], dt, np.array((q0, q1, q2)), np.array((qd0, qd1, qd2)), q_ref[k], qd_ref[k], qdd_ref[k],
-                model, limits))
-            if isinstance(command, control.JointEfforts):
-                if motors_on:  # off: VELOCITY_CONTROL with force 0
-                    pybullet.setJointMotorControlArray(body, joints, pybullet.VELOCITY_CONTROL,
-                                                       forces=[0.0] * 3, physicsClientId=cid)
-                    motors_on = False
-                e0, e1, e2 = command.tau.tolist()
-                tau = [min(max(e0, lo0), hi0), min(max(e1, lo1), hi1), min(max(e2, lo2), hi2)]  # np.clip, in floats
-                pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=tau,
-                                                   physicsClientId=cid)
-                pybullet.stepSimulation(physicsClientId=cid)
-            elif isinstance(command, control.PositionTarget):
-                motors_on = True
-                pybullet.setJointMotorControlArray(
-                    body, joints, pybullet.POSITION_CONTROL, targetPositions=command.q.tolist(),
-                    targetVelocities=command.qd.tolist(), forces=high,
-                    positionGains=[command.position_gain] * 3, velocityGains=[command.velocity_gain] * 3,
-                    physicsClientId=cid,
-                )
-                pybullet.stepSimulation(physicsClientId=cid)  # then the effort the motors applied over that step:
-                tau = [s[3] for s in pybullet.getJointStates(body, joints, physicsClientId=cid)]
+                if k % chunk == 0:  # before this step's command: closed here, the motion leaves none pending
+                    yield times[k]
+                if k == n:  # no step follows the last state, so no command: PyBullet would apply it later
+                    applied.append(applied[-1] if k else (0.0, 0.0, 0.0))
+                    break
+            if fast is not None:
+                tau = fast(q, qd, r_q[k], r_qd[k], r_qdd[k])
+                send(body, joints, torque_control, forces=tau, physicsClientId=cid)
+                step(physicsClientId=cid)
             else:
-                raise InputTypeError(f"{where}: {controller.name}'s command(step) returned "
-                                     f"{type(command).__name__}, not a rcm_edu.control.JointEfforts or "
-                                     "PositionTarget")
+                command = controller.command(control.ControlStep(
+                    times[k], dt, np.array(q), np.array(qd), q_ref[k], qd_ref[k], qdd_ref[k], sim.model, limits))
+                tau, motors_on = _apply(sim, command, motors_on, high, controller.name, where)
             applied.append(tau)
     finally:
         pybullet.setPhysicsEngineParameter(fixedTimeStep=previous_step, physicsClientId=cid)
@@ -200,6 +217,40 @@ def _steps(sim: RCMSim, trajectory, controller, hold: float, dt: float, limits: 
     q = np.array(qs)
     return SimResponse(t, q, np.array(qds), q_ref, np.array(applied), tip_position(q, sim.params), controller.name,
                        limits, np.array(tip_steps), np.array(tip_measured))
+
+
+def _motors_off(sim: RCMSim) -> bool:
+    """Switch PyBullet's motors off (VELOCITY_CONTROL with force 0), so that TORQUE_CONTROL alone drives the
+    joints; False (the motors' state)."""
+    pybullet.setJointMotorControlArray(sim.robot_id, list(sim.joint_indices), pybullet.VELOCITY_CONTROL,
+                                       forces=[0.0] * 3, physicsClientId=sim.client)
+    return False
+
+
+def _apply(sim: RCMSim, command, motors_on: bool, high: list[float], name: str, where: str):
+    """Send a controller's ``command(step)`` for one step and step: ``(tau, motors_on)``, the efforts applied
+    over the step (N m, N m, N) and whether PyBullet's motors are on after it."""
+    cid, body, joints = sim.client, sim.robot_id, list(sim.joint_indices)
+    if isinstance(command, control.JointEfforts):
+        if motors_on:
+            motors_on = _motors_off(sim)
+        e0, e1, e2 = command.tau.tolist()
+        h0, h1, h2 = high
+        tau = [min(max(e0, -h0), h0), min(max(e1, -h1), h1), min(max(e2, -h2), h2)]  # np.clip, in floats
+        pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=tau, physicsClientId=cid)
+        pybullet.stepSimulation(physicsClientId=cid)
+        return tau, motors_on
+    if isinstance(command, control.PositionTarget):
+        pybullet.setJointMotorControlArray(
+            body, joints, pybullet.POSITION_CONTROL, targetPositions=command.q.tolist(),
+            targetVelocities=command.qd.tolist(), forces=high,
+            positionGains=[command.position_gain] * 3, velocityGains=[command.velocity_gain] * 3,
+            physicsClientId=cid,
+        )
+        pybullet.stepSimulation(physicsClientId=cid)  # then the effort the motors applied over that step:
+        return [s[3] for s in pybullet.getJointStates(body, joints, physicsClientId=cid)], True
+    raise InputTypeError(f"{where}: {name}'s command(step) returned {type(command).__name__}, not a "
+                         "rcm_edu.control.JointEfforts or PositionTarget")
 
 
 def hold(sim: RCMSim, q) -> None:

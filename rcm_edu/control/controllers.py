@@ -15,6 +15,7 @@ error and its anti-windup in the controller) and :class:`BuiltinPosition` (the s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -333,9 +334,27 @@ def _gain(x, name: str) -> np.ndarray:
     return g.copy()
 
 
+#: An inverse dynamics on Python floats: ``(q, qd, qdd) -> tau``, each a sequence of 3 floats (rad, rad, m and their
+#: rates; N m, N m, N), as :meth:`Dynamics.inverse_dynamics` without its arrays.
+_FloatDynamics = Callable[[Sequence[float], Sequence[float], Sequence[float]], Sequence[float]]
+#: A control law on Python floats, ``(q, qd, q_ref, qd_ref, qdd_ref, e_int) -> tau``: the efforts before saturation.
+_FloatLaw = Callable[..., Sequence[float]]
+#: One physics step of a controller on Python floats, ``(q, qd, q_ref, qd_ref, qdd_ref) -> tau``: the efforts
+#: saturated to the limits, the controller's state updated (see :meth:`PDGravity.command_on_floats`).
+_FloatCommand = Callable[..., tuple[float, float, float]]
+
+
+def _on_arrays(dynamics: Dynamics) -> _FloatDynamics:
+    """``dynamics.inverse_dynamics`` called with arrays, as the :class:`Dynamics` protocol promises."""
+    inverse_dynamics = dynamics.inverse_dynamics
+    return lambda q, qd, qdd: inverse_dynamics(np.array(q, dtype=float), np.array(qd, dtype=float),
+                                               np.array(qdd, dtype=float))
+
+
 @dataclass(frozen=True, eq=False)
 class _JointFeedback:
-    """What the two torque controllers share: the gains, checked, and the integral of the error.
+    """What the two torque controllers share: the gains, checked, the integral of the error, and the step of a
+    control law (:meth:`law`, the one place each formula is written, on Python floats).
 
     The integral ``int (q_r - q) dt`` runs over the motion's steps so far; a joint whose effort saturated
     over a step adds nothing for that step (conditional integration: no windup while the actuator
@@ -346,33 +365,80 @@ class _JointFeedback:
     kd: np.ndarray
     ki: np.ndarray = 0.0
     name: str = ""
-    _integral: np.ndarray = field(init=False, repr=False)
+    _integral: list[float] = field(init=False, repr=False)
 
     def __post_init__(self):
         for k in ("kp", "kd", "ki"):
             object.__setattr__(self, k, _gain(getattr(self, k), k))
-        object.__setattr__(self, "_integral", np.zeros(3))
+        object.__setattr__(self, "_integral", [0.0, 0.0, 0.0])
 
     @property
     def integral(self) -> np.ndarray:
         """``int (q_r - q) dt`` so far in this motion (rad s, rad s, m s), a copy."""
-        return self._integral.copy()
+        return np.array(self._integral)
 
     def reset(self) -> None:
         """Zero the integral of the error."""
-        self._integral[:] = 0.0
+        self._integral[:] = (0.0, 0.0, 0.0)
+
+    def law(self, inverse_dynamics: _FloatDynamics) -> _FloatLaw:
+        """The control law on Python floats, on this controller's gains as they are now and ``inverse_dynamics``:
+        a function ``(q, qd, q_ref, qd_ref, qdd_ref, e_int) -> tau`` of sequences of 3 floats that returns the
+        efforts before saturation (``e_int`` is ``int(q_r - q) dt``). :meth:`effort`, :meth:`command` and
+        :meth:`command_on_floats` all evaluate it: a subclass with another law overrides this method alone."""
+        raise NotImplementedError
+
+    def effort(self, q, qd, q_ref, qd_ref, qdd_ref, dynamics: Dynamics, e_int=0.0) -> np.ndarray:
+        """The control law (:meth:`law`) on arrays: the commanded joint efforts (before saturation); ``e_int`` is
+        ``int(q_r - q) dt``, ``dynamics`` any :class:`Dynamics`."""
+        args = [np.broadcast_to(np.asarray(x, dtype=float), (3,)).tolist() for x in (q, qd, q_ref, qd_ref, qdd_ref,
+                                                                                      e_int)]
+        return np.array(self.law(_on_arrays(dynamics))(*args), dtype=float)
 
     def command(self, step: ControlStep) -> JointEfforts:
         """:meth:`effort` with the integral so far, saturated to ``step.effort_limits``; then the integral
-        takes this step's error on the joints that did not saturate."""
-        wanted = self.effort(step.q, step.qd, step.q_ref, step.qd_ref, step.qdd_ref, step.model, self._integral)
-        tau = np.clip(wanted, -step.effort_limits, step.effort_limits)
-        self._integral[:] = self._integral + np.where(tau == wanted, step.q_ref - step.q, 0.0) * step.dt
-        return JointEfforts(tau)
+        takes this step's error on the joints that did not saturate: :meth:`command_on_floats` on the step's
+        arrays (``step.model``'s inverse dynamics called with arrays)."""
+        command = self.command_on_floats(_on_arrays(step.model), step.dt, step.effort_limits)
+        return JointEfforts(np.array(command(step.q.tolist(), step.qd.tolist(), step.q_ref.tolist(),
+                                             step.qd_ref.tolist(), step.qdd_ref.tolist()), dtype=float))
 
-    def effort(self, q, qd, q_ref, qd_ref, qdd_ref, dynamics: Dynamics, e_int=0.0) -> np.ndarray:
-        """The control law: the commanded joint efforts (before saturation); ``e_int`` is ``int(q_r - q) dt``."""
-        raise NotImplementedError
+    def command_on_floats(self, inverse_dynamics: _FloatDynamics, dt: float, effort_limits) -> _FloatCommand:
+        """:meth:`command` as a function of one step on Python floats, for a loop that runs many steps.
+
+        Returns ``command(q, qd, q_ref, qd_ref, qdd_ref) -> (tau_1, tau_2, tau_3)``, each argument a sequence of
+        3 floats: the same efforts as ``command(ControlStep(...)).tau`` (which calls it), saturated to
+        ``effort_limits`` (3 floats > 0, N m, N m, N), and the same update of the integral over ``dt`` (s). It
+        checks nothing: :meth:`rcm_edu.RCMSim.run_steps` checks the trajectory, ``dt`` and the limits once
+        before the motion, the gains were checked when the controller was made, and PyBullet reads finite
+        joints. ``inverse_dynamics(q, qd, qdd)`` takes and returns 3 floats each (``pybullet.calculateInverseDynamics``
+        on the model's body, say).
+
+        >>> ctrl = ComputedTorque(kp=[100.0] * 3, kd=[20.0] * 3, ki=[1.0] * 3)
+        >>> command = ctrl.command_on_floats(lambda q, qd, qdd: qdd, 1e-3, [10.0, 10.0, 0.5])   # unit masses
+        >>> command([0.0] * 3, [0.0] * 3, [0.01] * 3, [0.0] * 3, [1.0] * 3)      # the last joint saturates
+        (2.0, 2.0, 0.5)
+        >>> ctrl.integral.tolist()                                               # 0.01 * 1e-3 where it did not
+        [1e-05, 1e-05, 0.0]
+        """
+        law, e_int = self.law(inverse_dynamics), self._integral
+        hi0, hi1, hi2 = (float(x) for x in effort_limits)
+        lo0, lo1, lo2 = -hi0, -hi1, -hi2
+
+        def command(q, qd, q_ref, qd_ref, qdd_ref):
+            w0, w1, w2 = law(q, qd, q_ref, qd_ref, qdd_ref, e_int)
+            tau0 = lo0 if w0 < lo0 else hi0 if w0 > hi0 else w0  # np.clip, in floats
+            tau1 = lo1 if w1 < lo1 else hi1 if w1 > hi1 else w1
+            tau2 = lo2 if w2 < lo2 else hi2 if w2 > hi2 else w2
+            if tau0 == w0:  # integrate where the effort did not saturate
+                e_int[0] += (q_ref[0] - q[0]) * dt
+            if tau1 == w1:
+                e_int[1] += (q_ref[1] - q[1]) * dt
+            if tau2 == w2:
+                e_int[2] += (q_ref[2] - q[2]) * dt
+            return tau0, tau1, tau2
+
+        return command
 
 
 @dataclass(frozen=True, eq=False)
@@ -393,11 +459,18 @@ class PDGravity(_JointFeedback):
 
     name: str = "PD + gravity"
 
-    def effort(self, q, qd, q_ref, qd_ref, qdd_ref, dynamics: Dynamics, e_int=0.0) -> np.ndarray:
-        """The commanded joint efforts (before saturation); ``e_int`` is ``int(q_r - q) dt``."""
-        zero = np.zeros(3)
-        return (self.kp * (q_ref - q) + self.kd * (qd_ref - qd) + self.ki * e_int
-                + dynamics.inverse_dynamics(q, zero, zero))
+    def law(self, inverse_dynamics: _FloatDynamics) -> _FloatLaw:
+        """``Kp e + Kd e' + Ki int(e) + g(q)`` on Python floats (see :meth:`_JointFeedback.law`)."""
+        (kp0, kp1, kp2), (kd0, kd1, kd2), (ki0, ki1, ki2) = self.kp.tolist(), self.kd.tolist(), self.ki.tolist()
+        rest = (0.0, 0.0, 0.0)
+
+        def effort(q, qd, q_ref, qd_ref, qdd_ref, e_int):
+            g0, g1, g2 = inverse_dynamics(q, rest, rest)
+            return (kp0 * (q_ref[0] - q[0]) + kd0 * (qd_ref[0] - qd[0]) + ki0 * e_int[0] + g0,
+                    kp1 * (q_ref[1] - q[1]) + kd1 * (qd_ref[1] - qd[1]) + ki1 * e_int[1] + g1,
+                    kp2 * (q_ref[2] - q[2]) + kd2 * (qd_ref[2] - qd[2]) + ki2 * e_int[2] + g2)
+
+        return effort
 
 
 @dataclass(frozen=True, eq=False)
@@ -418,10 +491,17 @@ class ComputedTorque(_JointFeedback):
 
     name: str = "computed torque"
 
-    def effort(self, q, qd, q_ref, qd_ref, qdd_ref, dynamics: Dynamics, e_int=0.0) -> np.ndarray:
-        """The commanded joint efforts (before saturation); ``e_int`` is ``int(q_r - q) dt``."""
-        qdd = qdd_ref + self.kd * (qd_ref - qd) + self.kp * (q_ref - q) + self.ki * e_int
-        return dynamics.inverse_dynamics(q, qd, qdd)
+    def law(self, inverse_dynamics: _FloatDynamics) -> _FloatLaw:
+        """``ID(q, qd, qdd_r + Kd e' + Kp e + Ki int(e))`` on Python floats (see :meth:`_JointFeedback.law`)."""
+        (kp0, kp1, kp2), (kd0, kd1, kd2), (ki0, ki1, ki2) = self.kp.tolist(), self.kd.tolist(), self.ki.tolist()
+
+        def effort(q, qd, q_ref, qd_ref, qdd_ref, e_int):
+            return inverse_dynamics(q, qd, (
+                qdd_ref[0] + kd0 * (qd_ref[0] - qd[0]) + kp0 * (q_ref[0] - q[0]) + ki0 * e_int[0],
+                qdd_ref[1] + kd1 * (qd_ref[1] - qd[1]) + kp1 * (q_ref[1] - q[1]) + ki1 * e_int[1],
+                qdd_ref[2] + kd2 * (qd_ref[2] - qd[2]) + kp2 * (q_ref[2] - q[2]) + ki2 * e_int[2]))
+
+        return effort
 
 
 @dataclass(frozen=True)
