@@ -5,6 +5,8 @@ and dense evaluation of the closed form, never by the metric code), finite diffe
 trajectories, fk of the trajectories' joints, the roots of the characteristic polynomial.
 """
 
+import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -681,6 +683,130 @@ def test_the_sim_clips_efforts_to_the_limits_and_refuses_what_is_not_a_command(s
     assert pybullet_step(sim) == step  # restored
     with pytest.raises(InputError, match=r"tau must be finite; tau\[1\] is inf"):
         c.JointEfforts([0.0, np.inf, 0.0])
+
+
+# ---------------------------------------------------------------- the loop's path on floats
+
+
+def written_law(cls, kp, kd, ki, q, qd, q_ref, qd_ref, qdd_ref, e_int, inverse_dynamics):
+    """The two laws as their docstrings write them, in numpy: the efforts before saturation."""
+    e, ed, zero = q_ref - q, qd_ref - qd, np.zeros(3)
+    if cls is c.PDGravity:
+        return kp * e + kd * ed + ki * e_int + inverse_dynamics(q, zero, zero)
+    return inverse_dynamics(q, qd, qdd_ref + kd * ed + kp * e + ki * e_int)
+
+
+@pytest.mark.parametrize("cls", [c.PDGravity, c.ComputedTorque])
+def test_command_on_floats_and_command_give_the_written_law_on_random_states(sim, cls):
+    """What the sim's loop calls (command_on_floats, on PyBullet's inverse dynamics on floats) and command(ControlStep)
+    (on sim.model) against the law written here on pybullet.calculateInverseDynamics, clipped with np.clip, and its
+    conditional integral: 300 random states in a row, the efforts and the integral step by step, some saturating."""
+    model, rng, dt = sim.model, np.random.default_rng(18), 1e-3
+
+    def pybullet_id(q, qd, qdd):
+        return np.array(pybullet.calculateInverseDynamics(model.robot_id, list(q), list(qd), list(qdd),
+                                                          physicsClientId=model.client))
+
+    kp, kd, ki = rng.uniform(0.0, 300.0, 3), rng.uniform(0.0, 40.0, 3), rng.uniform(0.0, 3000.0, 3)
+    states = [(q, rng.normal(0.0, [1.0, 1.0, 0.2]), q + rng.normal(0.0, 0.05, 3), rng.normal(0.0, [1.0, 1.0, 0.2]),
+               rng.normal(0.0, [20.0, 20.0, 4.0])) for q in rng.uniform(P.limits[:, 0], P.limits[:, 1], (300, 3))]
+    # limits that clip about half the efforts the law asks for at these states (with no integral)
+    limits = np.median([np.abs(written_law(cls, kp, kd, ki, *x, 0.0, pybullet_id)) for x in states], axis=0)
+    fast_ctrl, slow_ctrl = cls(kp, kd, ki), cls(kp, kd, ki)
+    fast = fast_ctrl.command_on_floats(functools.partial(pybullet.calculateInverseDynamics, model.robot_id,
+                                                         physicsClientId=model.client), dt, limits.tolist())
+    e_int, saturated = np.zeros(3), np.zeros(3, dtype=int)
+    for q, qd, q_ref, qd_ref, qdd_ref in states:
+        wanted = written_law(cls, kp, kd, ki, q, qd, q_ref, qd_ref, qdd_ref, e_int, pybullet_id)
+        expected = np.clip(wanted, -limits, limits)
+        e_int = e_int + np.where(expected == wanted, q_ref - q, 0.0) * dt
+        saturated += expected != wanted
+        tau_fast = fast(q.tolist(), qd.tolist(), q_ref.tolist(), qd_ref.tolist(), qdd_ref.tolist())
+        tau_slow = slow_ctrl.command(c.ControlStep(0.0, dt, q, qd, q_ref, qd_ref, qdd_ref, model, limits)).tau
+        np.testing.assert_allclose(tau_fast, expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(tau_slow, tau_fast)
+        np.testing.assert_allclose(fast_ctrl.integral, e_int, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(slow_ctrl.integral, fast_ctrl.integral)
+    assert ((saturated > 50) & (saturated < 250)).all()  # each joint both clipped and followed the law
+
+
+class Through:
+    """A controller with only the protocol's command(step), around one of the package's: the loop's general path."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.commands = inner, inner.name, 0
+
+    def reset(self):
+        self.inner.reset()
+
+    def command(self, step):
+        self.commands += 1
+        return self.inner.command(step)
+
+
+def test_the_loop_on_floats_logs_what_the_general_path_logs(sim):
+    """The same moves under a payload (the integral at work) and PD's large effort at the start of a move: the
+    package's controllers, which the loop asks on floats, and the same controllers through command(step) alone
+    (Through: a ControlStep per step) give the same log, bit for bit; PyBullet's tip link agrees with it."""
+    q0, p1 = spec_moves(1, seed=13)[0]
+    traj = c.quintic(q0, ik(p1, P, q_ref=q0), None, c.velocity_limits(), sim.acceleration_limits())
+    sim.set_payload(0.02)
+    try:
+        for ctrl in (sim.default_controller(), c.PDGravity(*c.gains_for_move(traj, sim.model, integral_ratio=0.5))):
+            logs = []
+            for controller in (ctrl, Through(ctrl)):
+                sim.reset(q0)
+                logs.append(sim.run(traj, controller, hold=0.3))
+            assert logs[1].controller == ctrl.name
+            for name in ("q", "qd", "tau", "tip_measured"):
+                np.testing.assert_array_equal(getattr(logs[0], name), getattr(logs[1], name))
+            np.testing.assert_allclose(logs[0].tip_measured, tip_position(logs[0].q[logs[0].tip_steps], P), atol=1e-7)
+    finally:
+        sim.set_payload(0.0)
+
+
+def test_a_subclass_that_overrides_command_runs_through_its_command(sim):
+    """The loop asks command_on_floats only of a controller whose command it stands for."""
+
+    @dataclasses.dataclass(frozen=True, eq=False)
+    class Halved(c.ComputedTorque):
+        name: str = "half computed torque"
+
+        def command(self, step):
+            return c.JointEfforts(0.5 * super().command(step).tau)
+
+    traj = c.quintic(P.home, np.add(P.home, [0.0, 0.0, 0.02]), duration=0.1)
+    gains = c.spec_gains(c.SPEC, np.ones(3), c.MOVE_TIME_BUDGET)
+    assert Halved(*gains).command_on_floats is None
+    for make in (lambda: Halved(*gains), lambda: Through(Halved(*gains))):
+        sim.reset(P.home)
+        r = sim.run(traj, make(), hold=0.0)
+        tau = np.array([np.clip(written_law(c.ComputedTorque, *gains, r.q[k], r.qd[k], *(x[k] for x in traj(r.t)),
+                                            0.0, sim.model.inverse_dynamics), -c.effort_limits(), c.effort_limits())
+                        for k in range(2)])  # the first two steps: the integral is 0, then q_ref - q = 0
+        np.testing.assert_allclose(r.tau[:2], 0.5 * tau, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(("bad", "match"), [
+    (lambda q, qd, qdd: (q.copy(), qd, np.where(np.arange(len(qdd))[:, None] == 7, np.nan, qdd)),
+     r"RCMSim.run_steps: trajectory\(t\)'s qdd must be finite; trajectory\(t\)'s qdd\[7, 0\] is nan"),
+    (lambda q, qd, qdd: (q[:-1], qd, qdd), r"trajectory\(t\)'s q must have shape \(21, 3\) for the 21 step times"),
+    (lambda q, qd, qdd: [q, qd, qdd], r"trajectory\(t\) must return a tuple \(q, qd, qdd\), got list"),
+])
+def test_the_trajectory_is_checked_once_when_the_motion_is_asked_for(sim, bad, match):
+    """Before the first step, not in the loop: run_steps raises when called, the robot unmoved."""
+    good = c.quintic(P.home, np.add(P.home, [0.0, 0.0, 0.02]), duration=0.02)
+
+    class Bad:
+        duration = good.duration
+
+        def __call__(self, t):
+            return bad(*good(t))
+
+    sim.reset(P.home)
+    with pytest.raises(InputError, match=match):
+        sim.run_steps(Bad(), sim.default_controller(), hold=0.0)
+    np.testing.assert_array_equal(sim.q, P.home)
 
 
 def test_spec_result_names_what_fails():

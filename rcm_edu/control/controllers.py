@@ -8,7 +8,10 @@ limits and applies them in PyBullet's TORQUE_CONTROL) or a :class:`PositionTarge
 POSITION_CONTROL servo). A new controller, stateful or not, is a new class; the sim's loop stays as it is.
 
 Three implementations: :class:`PDGravity` and :class:`ComputedTorque` (efforts, with the integral of the
-error and its anti-windup in the controller) and :class:`BuiltinPosition` (the servo). Joint order
+error and its anti-windup in the controller) and :class:`BuiltinPosition` (the servo). The two torque
+controllers write their law once, on Python floats (:meth:`ComputedTorque.law`), and also offer
+:meth:`~ComputedTorque.command_on_floats`, the same command without a :class:`ControlStep`, which the sim's
+loop calls instead of :meth:`~Controller.command` (a thousand steps per simulated second). Joint order
 ``q = (theta1, theta2, d)`` in (rad, rad, m); efforts ``tau`` in (N m, N m, N).
 """
 
@@ -289,6 +292,10 @@ class Controller(Protocol):
 
     The controller owns its state (an integral, a filter, the last command): :meth:`reset` clears it
     before each motion, :meth:`command` updates it. One motion at a time per controller object.
+
+    Optionally also ``command_on_floats(inverse_dynamics, dt, effort_limits)``, the same command as a function
+    of one step on Python floats (:meth:`ComputedTorque.command_on_floats`): when a controller has it, the
+    sim's loop calls that and not :meth:`command`.
     """
 
     name: str
@@ -359,6 +366,10 @@ class _JointFeedback:
     The integral ``int (q_r - q) dt`` runs over the motion's steps so far; a joint whose effort saturated
     over a step adds nothing for that step (conditional integration: no windup while the actuator
     cannot follow the law). :meth:`reset` zeroes it.
+
+    A subclass with another law overrides :meth:`law`: every path follows it. A subclass that overrides
+    :meth:`command` and not :meth:`command_on_floats` gets ``command_on_floats = None``, so that the sim's
+    loop calls its :meth:`command` (``super().command(step)`` still works).
     """
 
     kp: np.ndarray
@@ -371,6 +382,11 @@ class _JointFeedback:
         for k in ("kp", "kd", "ki"):
             object.__setattr__(self, k, _gain(getattr(self, k), k))
         object.__setattr__(self, "_integral", [0.0, 0.0, 0.0])
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "command" in vars(cls) and "command_on_floats" not in vars(cls):
+            cls.command_on_floats = None  # the loop then runs the subclass's command(step)
 
     @property
     def integral(self) -> np.ndarray:
@@ -385,7 +401,7 @@ class _JointFeedback:
         """The control law on Python floats, on this controller's gains as they are now and ``inverse_dynamics``:
         a function ``(q, qd, q_ref, qd_ref, qdd_ref, e_int) -> tau`` of sequences of 3 floats that returns the
         efforts before saturation (``e_int`` is ``int(q_r - q) dt``). :meth:`effort`, :meth:`command` and
-        :meth:`command_on_floats` all evaluate it: a subclass with another law overrides this method alone."""
+        :meth:`command_on_floats` all evaluate it."""
         raise NotImplementedError
 
     def effort(self, q, qd, q_ref, qd_ref, qdd_ref, dynamics: Dynamics, e_int=0.0) -> np.ndarray:
@@ -399,7 +415,7 @@ class _JointFeedback:
         """:meth:`effort` with the integral so far, saturated to ``step.effort_limits``; then the integral
         takes this step's error on the joints that did not saturate: :meth:`command_on_floats` on the step's
         arrays (``step.model``'s inverse dynamics called with arrays)."""
-        command = self.command_on_floats(_on_arrays(step.model), step.dt, step.effort_limits)
+        command = _JointFeedback.command_on_floats(self, _on_arrays(step.model), step.dt, step.effort_limits)
         return JointEfforts(np.array(command(step.q.tolist(), step.qd.tolist(), step.q_ref.tolist(),
                                              step.qd_ref.tolist(), step.qdd_ref.tolist()), dtype=float))
 
