@@ -67,8 +67,9 @@ def rate_rows(sim):
     """The controlled move's rate against a bare stepSimulation loop of as many steps, timed alternately (same load).
 
     Both loops step the same world at 1 kHz; the move adds what a student's ``move_tip_to`` costs: planning, the
-    controller, the log (the tip computed from the logged joints afterwards, PyBullet's tip link read every 50
-    steps, where the motion yields, as the check of it).
+    controller (asked on Python floats: ``command_on_floats``, the trajectory checked once before the loop), the
+    log (the joints and efforts at every step, the tip computed from the logged joints afterwards, PyBullet's tip
+    link read every 50 steps, where the motion yields, as the check of it). Issue 18's goal: a ratio >= 0.43.
     """
     q0, p1 = c.random_moves(1, seed=1, params=P)[0]
     ctrl = sim.default_controller()
@@ -96,11 +97,13 @@ def rate_rows(sim):
         bare_rates.append(simulated / (time.perf_counter() - start))
     rate, bare_rate = float(np.median(rates)), float(np.median(bare_rates))
     p5, p95 = (float(v) for v in np.percentile(rates, [5, 95]))
+    pair5, pair95 = (float(v) for v in np.percentile(np.divide(rates, bare_rates), [5, 95]))
     return [Row("control", f"controlled move ({simulated:.2f} s simulated, {steps} steps at 1 kHz, computed torque "
                 "+ integral, logged)", "rate", rate, "sim s / wall s", f"bare stepSimulation loop, same {steps} steps",
                 rate / bare_rate, p5=p5, p95=p95,
-                note=f"bare loop: {bare_rate:.0f} sim s / wall s (median of 15 alternated runs); PyBullet's tip link "
-                     f"within {gap:.0e} m of the tip logged from q at the {len(response.tip_steps)} sampled steps")]
+                note=f"bare loop: {bare_rate:.0f} sim s / wall s (median of 15 alternated runs; the ratio of each "
+                     f"pair: p5 {pair5:.2f}, p95 {pair95:.2f}); PyBullet's tip link within {gap:.0e} m of the tip "
+                     f"logged from q at the {len(response.tip_steps)} sampled steps")]
 
 
 def rows():

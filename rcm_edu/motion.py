@@ -23,7 +23,7 @@ from . import control
 from ._pybullet import pybullet
 from .errors import InputError, InputTypeError, JointLimitError, UnreachableError
 from .kinematics import ik, tip_position
-from .validation import as_vectors, choice, integer, motion_time, real, real_array
+from .validation import as_vectors, choice, describe, integer, motion_time, real, real_array
 
 if TYPE_CHECKING:
     from .sim import RCMSim
@@ -109,7 +109,8 @@ def run_steps(sim: RCMSim, trajectory, controller, hold: float = 0.3, time_step:
     Bounded work: ``time_step`` lies in [1e-4, 0.01] s and the motion, ``trajectory.duration + hold``,
     lasts at most :data:`~rcm_edu.validation.MAX_MOTION_TIME` s. Bad arguments raise
     :class:`~rcm_edu.errors.InputError` here, when it is called, not at the generator's first step; their
-    messages name ``where``.
+    messages name ``where``. The trajectory is evaluated here too, at every step time of the motion at once, and
+    checked (finite, one row per step): the loop checks nothing per step but what a controller's command is.
 
     >>> from rcm_edu import CameraSpec, RCMSim
     >>> with RCMSim(camera=CameraSpec(160, 90)) as sim:
@@ -139,10 +140,12 @@ def _reference(trajectory, t: np.ndarray, where: str) -> tuple[np.ndarray, np.nd
     """``trajectory(t)`` at every step time ``t`` (s) of the motion, checked once, before it: ``(q_ref, qd_ref,
     qdd_ref)``, each a finite float array of shape ``(len(t), 3)``, else :class:`~rcm_edu.errors.InputError`."""
     reference = trajectory(t)
-    if not (isinstance(reference, tuple) and len(reference) == 3):
-        raise InputTypeError(f"{where}: trajectory(t) must return a tuple (q, qd, qdd), got {type(reference).__name__}")
+    try:
+        q, qd, qdd = reference
+    except (TypeError, ValueError):
+        raise InputTypeError(f"{where}: trajectory(t) must return (q, qd, qdd), got {describe(reference)}") from None
     checked = []
-    for name, x in zip(("q", "qd", "qdd"), reference, strict=True):
+    for name, x in (("q", q), ("qd", qd), ("qdd", qdd)):
         x = as_vectors(x, f"trajectory(t)'s {name}", where=where)
         if x.shape != (len(t), 3):
             raise InputError(f"{where}: trajectory(t)'s {name} must have shape ({len(t)}, 3) for the {len(t)} step "

@@ -791,7 +791,7 @@ def test_a_subclass_that_overrides_command_runs_through_its_command(sim):
     (lambda q, qd, qdd: (q.copy(), qd, np.where(np.arange(len(qdd))[:, None] == 7, np.nan, qdd)),
      r"RCMSim.run_steps: trajectory\(t\)'s qdd must be finite; trajectory\(t\)'s qdd\[7, 0\] is nan"),
     (lambda q, qd, qdd: (q[:-1], qd, qdd), r"trajectory\(t\)'s q must have shape \(21, 3\) for the 21 step times"),
-    (lambda q, qd, qdd: [q, qd, qdd], r"trajectory\(t\) must return a tuple \(q, qd, qdd\), got list"),
+    (lambda q, qd, qdd: q, r"trajectory\(t\) must return \(q, qd, qdd\), got ndarray"),
 ])
 def test_the_trajectory_is_checked_once_when_the_motion_is_asked_for(sim, bad, match):
     """Before the first step, not in the loop: run_steps raises when called, the robot unmoved."""

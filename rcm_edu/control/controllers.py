@@ -415,6 +415,7 @@ class _JointFeedback:
         """:meth:`effort` with the integral so far, saturated to ``step.effort_limits``; then the integral
         takes this step's error on the joints that did not saturate: :meth:`command_on_floats` on the step's
         arrays (``step.model``'s inverse dynamics called with arrays)."""
+        # the base's: a subclass that overrides command has command_on_floats = None
         command = _JointFeedback.command_on_floats(self, _on_arrays(step.model), step.dt, step.effort_limits)
         return JointEfforts(np.array(command(step.q.tolist(), step.qd.tolist(), step.q_ref.tolist(),
                                              step.qd_ref.tolist(), step.qdd_ref.tolist()), dtype=float))
