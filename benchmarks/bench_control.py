@@ -63,6 +63,20 @@ def spec_rows(sim, payload=0.0):
     return rows
 
 
+class CommandOnly:
+    """The default controller behind the protocol's ``command(step)`` alone, as a controller of one's own is: the
+    loop's general path (a ``ControlStep`` and a ``JointEfforts`` per step)."""
+
+    def __init__(self, inner):
+        self.inner, self.name = inner, inner.name
+
+    def reset(self):
+        self.inner.reset()
+
+    def command(self, step):
+        return self.inner.command(step)
+
+
 def rate_rows(sim):
     """The controlled move's rate against a bare stepSimulation loop of as many steps, timed alternately (same load).
 
@@ -70,13 +84,14 @@ def rate_rows(sim):
     controller (asked on Python floats: ``command_on_floats``, the trajectory checked once before the loop), the
     log (the joints and efforts at every step, the tip computed from the logged joints afterwards, PyBullet's tip
     link read every 50 steps, where the motion yields, as the check of it). Issue 18's goal: a ratio >= 0.43.
+    The same move under the same law through ``command(step)`` alone (:class:`CommandOnly`) is the second row.
     """
     q0, p1 = c.random_moves(1, seed=1, params=P)[0]
     ctrl = sim.default_controller()
 
-    def move():
+    def move(controller):
         sim.reset(q0)
-        return sim.move_tip_to(p1, controller=ctrl, hold=HOLD).response
+        return sim.move_tip_to(p1, controller=controller, hold=HOLD).response
 
     def bare(n):
         pybullet.setPhysicsEngineParameter(fixedTimeStep=1e-3, physicsClientId=sim.client)
@@ -84,26 +99,32 @@ def rate_rows(sim):
         for _ in range(n):
             pybullet.stepSimulation(physicsClientId=sim.client)
 
-    response = move()
+    response = move(ctrl)
     simulated, steps = float(response.t[-1]), len(response.t) - 1  # one stepSimulation per logged row but the last
     gap = float(np.abs(response.tip_measured - response.tip[response.tip_steps]).max())
-    rates, bare_rates = [], []
+    timed = {"lean": (lambda: move(ctrl)), "general": (lambda: move(CommandOnly(ctrl))), "bare": lambda: bare(steps)}
+    rates = {name: [] for name in timed}
     for _ in range(15):
-        start = time.perf_counter()
-        move()
-        rates.append(simulated / (time.perf_counter() - start))
-        start = time.perf_counter()
-        bare(steps)
-        bare_rates.append(simulated / (time.perf_counter() - start))
-    rate, bare_rate = float(np.median(rates)), float(np.median(bare_rates))
-    p5, p95 = (float(v) for v in np.percentile(rates, [5, 95]))
-    pair5, pair95 = (float(v) for v in np.percentile(np.divide(rates, bare_rates), [5, 95]))
-    return [Row("control", f"controlled move ({simulated:.2f} s simulated, {steps} steps at 1 kHz, computed torque "
-                "+ integral, logged)", "rate", rate, "sim s / wall s", f"bare stepSimulation loop, same {steps} steps",
-                rate / bare_rate, p5=p5, p95=p95,
-                note=f"bare loop: {bare_rate:.0f} sim s / wall s (median of 15 alternated runs; the ratio of each "
-                     f"pair: p5 {pair5:.2f}, p95 {pair95:.2f}); PyBullet's tip link within {gap:.0e} m of the tip "
-                     f"logged from q at the {len(response.tip_steps)} sampled steps")]
+        for name, run in timed.items():
+            start = time.perf_counter()
+            run()
+            rates[name].append(simulated / (time.perf_counter() - start))
+    bare_rate = float(np.median(rates["bare"]))
+    rows = []
+    for name, how in (("lean", "computed torque + integral, logged"),
+                      ("general", "the same law through command(step) alone, logged")):
+        rate = float(np.median(rates[name]))
+        p5, p95 = (float(v) for v in np.percentile(rates[name], [5, 95]))
+        pair5, pair95 = (float(v) for v in np.percentile(np.divide(rates[name], rates["bare"]), [5, 95]))
+        note = (f"bare loop: {bare_rate:.0f} sim s / wall s (median of 15 alternated runs; the ratio of each "
+                f"pair: p5 {pair5:.2f}, p95 {pair95:.2f})")
+        if name == "lean":
+            note += (f"; PyBullet's tip link within {gap:.0e} m of the tip logged from q at the "
+                     f"{len(response.tip_steps)} sampled steps")
+        rows.append(Row("control", f"controlled move ({simulated:.2f} s simulated, {steps} steps at 1 kHz, {how})",
+                        "rate", rate, "sim s / wall s", f"bare stepSimulation loop, same {steps} steps",
+                        rate / bare_rate, p5=p5, p95=p95, note=note))
+    return rows
 
 
 def rows():
