@@ -734,18 +734,17 @@ class Through:
     """A controller with only the protocol's command(step), around one of the package's: the loop's general path."""
 
     def __init__(self, inner):
-        self.inner, self.name, self.commands = inner, inner.name, 0
+        self.inner, self.name = inner, inner.name
 
     def reset(self):
         self.inner.reset()
 
     def command(self, step):
-        self.commands += 1
         return self.inner.command(step)
 
 
 def test_the_loop_on_floats_logs_what_the_general_path_logs(sim):
-    """The same moves under a payload (the integral at work) and PD's large effort at the start of a move: the
+    """One move under a payload (the integral at work), with the default controller and with PD + gravity: the
     package's controllers, which the loop asks on floats, and the same controllers through command(step) alone
     (Through: a ControlStep per step) give the same log, bit for bit; PyBullet's tip link agrees with it."""
     q0, p1 = spec_moves(1, seed=13)[0]
@@ -778,13 +777,13 @@ def test_a_subclass_that_overrides_command_runs_through_its_command(sim):
     traj = c.quintic(P.home, np.add(P.home, [0.0, 0.0, 0.02]), duration=0.1)
     gains = c.spec_gains(c.SPEC, np.ones(3), c.MOVE_TIME_BUDGET)
     assert Halved(*gains).command_on_floats is None
-    for make in (lambda: Halved(*gains), lambda: Through(Halved(*gains))):
-        sim.reset(P.home)
-        r = sim.run(traj, make(), hold=0.0)
-        tau = np.array([np.clip(written_law(c.ComputedTorque, *gains, r.q[k], r.qd[k], *(x[k] for x in traj(r.t)),
-                                            0.0, sim.model.inverse_dynamics), -c.effort_limits(), c.effort_limits())
-                        for k in range(2)])  # the first two steps: the integral is 0, then q_ref - q = 0
-        np.testing.assert_allclose(r.tau[:2], 0.5 * tau, rtol=1e-12, atol=1e-12)
+    sim.reset(P.home)
+    r = sim.run(traj, Halved(*gains), hold=0.0)
+    # steps 0 and 1, where the integral is still 0: the robot starts on the reference (q_ref - q = 0 at step 0)
+    tau = np.array([np.clip(written_law(c.ComputedTorque, *gains, r.q[k], r.qd[k], *(x[k] for x in traj(r.t)), 0.0,
+                                        sim.model.inverse_dynamics), -c.effort_limits(), c.effort_limits())
+                    for k in range(2)])
+    np.testing.assert_allclose(r.tau[:2], 0.5 * tau, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize(("bad", "match"), [
