@@ -86,7 +86,9 @@ def run_steps(sim: RCMSim, trajectory, controller, hold: float = 0.3, time_step:
     ``controller`` is any :class:`~rcm_edu.control.Controller`: its ``reset()`` runs once, then its
     ``command(step)`` once per physics step of ``time_step`` (s, simulated time; PyBullet's previous step
     is restored afterwards), given a :class:`~rcm_edu.control.ControlStep` (the joints read now, the
-    trajectory's reference, ``sim.model`` and the effort limits). A
+    trajectory's reference, ``sim.model`` and the effort limits); a controller that also has
+    ``command_on_floats`` (the package's torque controllers) is asked through that instead, the same command on
+    Python floats (:meth:`rcm_edu.control.ComputedTorque.command_on_floats`). A
     :class:`~rcm_edu.control.JointEfforts` command is clipped to ``effort_limits`` (default
     :func:`rcm_edu.control.effort_limits`) and applied in TORQUE_CONTROL, with PyBullet's motors
     switched off (VELOCITY_CONTROL with force 0); a :class:`~rcm_edu.control.PositionTarget`
