@@ -13,6 +13,7 @@ yields the simulated time every ``chunk`` physics steps, so a caller can render 
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -219,9 +220,20 @@ def _steps(sim: RCMSim, t: np.ndarray, reference, controller, dt: float, limits:
     finally:
         pybullet.setPhysicsEngineParameter(fixedTimeStep=previous_step, physicsClientId=cid)
         sim.hold()
-    q = np.array(qs)
-    return SimResponse(t, q, np.array(qds), q_ref, np.array(applied), tip_position(q, sim.params), controller.name,
+    q = _rows(qs)
+    return SimResponse(t, q, _rows(qds), q_ref, _rows(applied), tip_position(q, sim.params), controller.name,
                        limits, np.array(tip_steps), np.array(tip_measured))
+
+
+def _rows(log: list) -> np.ndarray:
+    """A log of rows of 3 floats as an array (n, 3): ``np.array(log)``, from the chained floats (``np.array`` of a
+    list of tuples inspects each tuple, several times the cost of reading the floats).
+
+    >>> _rows([(1.0, 2.0, 3.0), [4.0, 5.0, 6.0]])
+    array([[1., 2., 3.],
+           [4., 5., 6.]])
+    """
+    return np.fromiter(itertools.chain.from_iterable(log), dtype=float, count=3 * len(log)).reshape(len(log), 3)
 
 
 def _motors_off(sim: RCMSim) -> bool:
