@@ -103,12 +103,13 @@ def rate_rows(sim):
     simulated, steps = float(response.t[-1]), len(response.t) - 1  # one stepSimulation per logged row but the last
     gap = float(np.abs(response.tip_measured - response.tip[response.tip_steps]).max())
     timed = {"lean": (lambda: move(ctrl)), "general": (lambda: move(CommandOnly(ctrl))), "bare": lambda: bare(steps)}
-    rates = {name: [] for name in timed}
+    rates, cpu = {name: [] for name in timed}, {name: [] for name in timed}  # cpu: this thread's CPU seconds
     for _ in range(15):
         for name, run in timed.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             run()
             rates[name].append(simulated / (time.perf_counter() - start))
+            cpu[name].append(time.thread_time() - start_cpu)
     bare_rate = float(np.median(rates["bare"]))
     rows = []
     for name, how in (("lean", "computed torque + integral, logged"),
@@ -116,8 +117,10 @@ def rate_rows(sim):
         rate = float(np.median(rates[name]))
         p5, p95 = (float(v) for v in np.percentile(rates[name], [5, 95]))
         pair5, pair95 = (float(v) for v in np.percentile(np.divide(rates[name], rates["bare"]), [5, 95]))
+        cpu_ratio = float(np.median(cpu["bare"]) / np.median(cpu[name]))
         note = (f"bare loop: {bare_rate:.0f} sim s / wall s (median of 15 alternated runs; the ratio of each "
-                f"pair: p5 {pair5:.2f}, p95 {pair95:.2f})")
+                f"pair: p5 {pair5:.2f}, p95 {pair95:.2f}; on this thread's CPU time, which other processes do not "
+                f"take: {cpu_ratio:.2f})")
         if name == "lean":
             note += (f"; PyBullet's tip link within {gap:.0e} m of the tip logged from q at the "
                      f"{len(response.tip_steps)} sampled steps")
