@@ -102,7 +102,7 @@ def rate_rows(sim):
     response = move(ctrl)
     simulated, steps = float(response.t[-1]), len(response.t) - 1  # one stepSimulation per logged row but the last
     gap = float(np.abs(response.tip_measured - response.tip[response.tip_steps]).max())
-    timed = {"lean": (lambda: move(ctrl)), "general": (lambda: move(CommandOnly(ctrl))), "bare": lambda: bare(steps)}
+    timed = {"lean": lambda: move(ctrl), "general": lambda: move(CommandOnly(ctrl)), "bare": lambda: bare(steps)}
     rates, cpu = {name: [] for name in timed}, {name: [] for name in timed}  # cpu: this thread's CPU seconds
     for _ in range(15):
         for name, run in timed.items():
