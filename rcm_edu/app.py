@@ -408,11 +408,12 @@ class CameraFrames:
     docstring says what the page shows meanwhile).
 
     Attributes: ``note`` (why full frames render on the loop: the worker could not start or stopped; None
-    otherwise), ``worker`` (the worker, once started), ``pending`` (below).
+    otherwise), ``worker`` (the worker, once started), ``serving`` (it has booted and answered: live previews
+    come from it too), ``pending`` (below).
     """
 
     def __init__(self, app: ClickApp, use_worker: bool):
-        self.app, self.note = app, None
+        self.app, self.note, self.serving = app, None, False
         self._wanted, self.worker = use_worker, None  # the worker: started where the page first needs it
         self._pending: asyncio.Task | None = None  # showing the frame the page waits for
 
@@ -473,11 +474,16 @@ class CameraFrames:
                 self.worker = RenderWorker()
             except WorkerError as exc:
                 self._failed(exc)
+                return None
+            # A tiny first frame: the worker boots and builds its world meanwhile; previews render here until then.
+            warm = self.worker.render(self.app.sim, camera=PinholeCamera.from_spec(CameraSpec(16, 9)))
+            warm.add_done_callback(lambda done: setattr(self, "serving", not done.cancelled() and
+                                                        done.exception() is None))
         return self.worker
 
     def _failed(self, exc: WorkerError) -> None:
         """From now on full frames render on the loop; the status panel says why."""
-        self._wanted = False
+        self._wanted = self.serving = False
         if self.worker is not None:
             self.worker.close()
             self.worker = None
@@ -535,6 +541,8 @@ class ClickView:
         self.home_view, self.marker = False, None
         self._last: ClickResult | None = None  # the result the status shows
         self._next_live = -math.inf  # the runner's clock before which no live preview starts
+        self._motion = 0  # counts the motions: a preview from the worker is shown only during its own
+        self._preview_asked = False  # a preview is being rendered by the worker (one at a time)
         # No margin: a 100 % wide image with ipywidgets' 2 px margins overflows its pane, which the browser then
         # scrolls by 2 px when the image is clicked or brought into view (and the "view" label loses its "v").
         self.image = widgets.Image(format="jpeg", layout=widgets.Layout(width="100%", height="auto", margin="0"))
@@ -660,34 +668,52 @@ class ClickView:
         self.enable(False)
         self.app.frames.motion_starts()
         self.set_home_view(False)  # the frames shown while moving are live ones
-        self._next_live = -math.inf
+        self._next_live, self._motion, self._preview_asked = -math.inf, self._motion + 1, False
 
     def on_chunk(self, clock) -> None:
         """Between physics chunks: the 3-D view follows the needle, and the camera shows a live preview once
         ``clock()`` (the runner's wall clock, s) has reached :data:`LIVE_PERIOD` after the start of the last one.
 
-        A preview that took longer than the period (a busy machine) waits a quarter as long again after its end,
-        so the physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed.
-        The preview is not the session's frame: clicks are refused while the needle moves, and the full-size
-        frame is rendered at rest (``on_finish``). In a motion's task the 3-D view is updated in a callback of its
-        own (meshcat's round trip takes 4 to 10 ms), so that no one callback holds the loop for physics, the preview
-        and the 3-D view.
+        In the page's motion (a task on the loop) the preview is rendered by the render worker, one at a time
+        (frames are dropped, never queued) and shown when it arrives if the needle still moves; the 3-D view is
+        updated in a callback of its own (meshcat's round trip takes 4 to 10 ms): no one callback holds the loop
+        for physics, a render and the 3-D view. Elsewhere (a script, no worker) the preview renders here, and one
+        that took longer than the period (a busy machine) waits a quarter as long again after its end, so the
+        physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed. A preview
+        is never the session's frame: clicks are refused while the needle moves, and the full-size frame is
+        rendered at rest (``on_finish``).
         """
         if not self.app.live:
             return
+        task, sim = self.session.task, self.session.sim
+        in_page = task is not None and task is _current_task()  # the page's motion, a task on the loop
         if self.app.viewer is not None:
-            task = self.session.task
-            if task is not None and task is _current_task():  # the page's motion, a task on the loop
-                task.get_loop().call_soon(self._show_3d, self.session.sim.q)
+            if in_page:
+                task.get_loop().call_soon(self._show_3d, sim.q)
             else:
-                self.app.viewer.show(self.session.sim.q)
+                self.app.viewer.show(sim.q)
         start = clock()
-        if start < self._next_live:
+        if start < self._next_live or self._preview_asked:
             return
-        self.image.value = jpeg(_picture(self.session.sim.render(self.preview_camera()), self.mode.value,
-                                         self.session.sim, self.marker))
+        worker = self.app.frames.page_worker() if in_page else None
+        if worker is not None and self.app.frames.serving:
+            self._preview_asked, self._next_live = True, start + LIVE_PERIOD
+            preview = asyncio.wrap_future(worker.render(sim, camera=self.preview_camera()))
+            preview.add_done_callback(lambda done, motion=self._motion: self._show_preview(done, motion))
+            return
+        self.image.value = jpeg(_picture(sim.render(self.preview_camera()), self.mode.value, sim, self.marker))
         took = clock() - start
         self._next_live = start + max(LIVE_PERIOD, 1.25 * took)
+
+    def _show_preview(self, done: asyncio.Future, motion: int) -> None:
+        """A preview from the worker has arrived: shown if its motion still runs (a failed one is dropped: the
+        frame at rest finds a stopped worker and says so)."""
+        if motion != self._motion:
+            return
+        self._preview_asked = False
+        if done.cancelled() or done.exception() is not None or not self.session.busy or self.image.comm is None:
+            return
+        self.image.value = jpeg(_picture(done.result(), self.mode.value, self.session.sim, self.marker))
 
     def _show_3d(self, q: np.ndarray) -> None:
         """The 3-D view at ``q``, unless the app has closed meanwhile."""

@@ -187,7 +187,9 @@ def test_the_worker_exits_when_its_parent_dies():
 def test_a_click_in_the_page_renders_no_full_frame_in_the_kernel_and_the_frame_shown_is_the_one_at_rest():
     """The motion ends; its full frame is asked of the worker and the loop runs on (a ticker counts) until it is
     shown. Meanwhile the image shows the last live preview and a click on it is refused; then the frame shown
-    equals the in-process render at the robot's pose, and a click on it is read from it and runs."""
+    equals the in-process render at the robot's pose, and a click on it is read from it and runs. The first
+    motion starts the worker (previews render in the kernel while it boots); in the next one, at 1x, the live
+    previews come from the worker too: nothing at all is rendered in the kernel."""
     with ClickApp(viewer=False, camera=SMALL, speed=math.inf, live=True) as app:
         sim = app.sim
         widths = []  # of every render in the kernel's process
@@ -232,14 +234,29 @@ def test_a_click_in_the_page_renders_no_full_frame_in_the_kernel_and_the_frame_s
         assert seen["frame"] is first  # app.frame is still the last frame shown
         assert not seen["refused"].ok and seen["refused"].message == PENDING_MESSAGE and seen["unmoved"]
         assert seen["ticks while pending"] > 0  # the loop ran other tasks while the frame rendered elsewhere
-        assert set(widths) == {LIVE_WIDTH}, widths  # previews only: no full frame rendered in the kernel
+        assert set(widths) <= {LIVE_WIDTH}, widths  # previews at most: no full frame rendered in the kernel
         sim.render = render
         assert app.frame is shown and app.frames.pending is None
         assert_same_frame(shown, sim.render())  # the frame at the robot's pose, exactly
         np.testing.assert_array_equal(shown.T_world_cam, sim.camera_pose())
         assert shown_width(app) == SMALL.width and status_field(app, "image") == "the camera now"
-        second = app.click(*centre_pixel(shown, sim.table_id))  # read from the frame shown: it runs
+        assert app.frames.serving
+        sim.render, app.speed = counting_render, 1.0
+        widths.clear()
+        images = []
+        app.view.image.observe(lambda change: images.append((app.busy, shown_width(app))), names="value")
+
+        async def second_click():  # read from the frame shown: it runs
+            result = await asyncio.wait_for(app.handle_event(click_event(*centre_pixel(shown, sim.table_id),
+                                                                         shown.camera)), WAIT)
+            return result, await asyncio.wait_for(app.frames.pending, WAIT)
+
+        second, at_rest = asyncio.run(second_click())
         assert second.ok, second.message
+        assert widths == []  # nothing rendered in the kernel: previews and the full frame came from the worker
+        assert (True, LIVE_WIDTH) in images and images[-1] == (False, SMALL.width), images
+        sim.render = render
+        assert_same_frame(at_rest, sim.render())
 
 
 def test_a_frame_pending_when_the_robot_moves_is_asked_for_again_and_a_motion_supersedes_it():
