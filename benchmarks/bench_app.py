@@ -163,10 +163,11 @@ def _click_at_1x(app, body, shown):
 
 def live_rows():
     """Clicks at 1x with the live view on and the 3-D view live (a script has no widget frontend: the meshcat
-    server transport), alternately in an app whose full frames render in its worker process (the page's way)
-    and in one that renders them on the loop (``worker=False``, as before): the preview frames that reached the
-    image widget during each motion, the motion's pace, the loop's longest block (a heartbeat task), and the end
-    of the motion to the full-resolution frame on screen, against bare renders timed in the same run."""
+    server transport), alternately in an app whose previews and full frames render in its worker process (the
+    page's way, the worker booted first) and in one that renders them on the loop (``worker=False``, as
+    before): the preview frames that reached the image widget during each motion, the motion's pace, the loop's
+    longest callback and a heartbeat's longest gap, and the end of the motion to the full-resolution frame on
+    screen, against bare renders timed in the same run."""
     apps = {"worker": ClickApp(camera=CameraSpec(1280, 720), speed=1.0, live=True),
             "loop": ClickApp(camera=CameraSpec(1280, 720), speed=1.0, live=True, worker=False)}
     try:
