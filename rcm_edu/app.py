@@ -47,9 +47,10 @@ end of a motion started in the page, the buttons and menus) it is rendered off t
 arrives; meanwhile the page stays live, the image shows the last live preview, the status says the frame
 is being rendered, and a click is **refused** (the preview is not a frame clicks are read from: click again
 once the frame is shown). A frame that arrives after the robot has moved again is dropped and asked for
-anew. Where no worker can start, full frames render on the loop as before and the status panel says so.
-The methods a script calls (:meth:`ClickApp.click`, :meth:`~ClickApp.refresh`, ...) render in the kernel
-and return once the frame is on screen.
+anew. The live previews of the page's motions come from the worker too, once it has booted (it starts with
+the first motion or control used in the page). Where no worker can start, frames render on the loop as
+before and the status panel says so. The methods a script calls (:meth:`ClickApp.click`,
+:meth:`~ClickApp.refresh`, ...) render in the kernel and return once the frame is on screen.
 """
 
 from __future__ import annotations
