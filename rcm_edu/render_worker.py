@@ -8,10 +8,11 @@ unlike ``multiprocessing``'s spawn start method, without re-running the parent's
 PyBullet ``DIRECT`` world of its own built like the sim's: ``RCMSim(sim.params, scene=sim.scene)`` has
 the same bodies with the same ids, shapes and colours (checked: the worker reports its body ids). A
 request carries the robot's joint positions as PyBullet holds them in the sim (or a pose ``q`` to render
-from) and the camera; the worker puts its robot there and renders with :meth:`rcm_edu.RCMSim.render`
-(the same view and projection matrices, so the same pixels), then writes colour, metric depth and body
-ids into memory shared with the parent (a Linux ``memfd``: 15 bytes a pixel, copied once, instead of
-14 MB pickled through the pipe at 1280x720) and answers with the camera pose and ``q`` of its robot.
+from) and the camera; the worker puts its robot there and renders as :meth:`rcm_edu.RCMSim.render` does
+(its camera pose, view and projection matrices and arrays, so the same pixels), then writes colour, metric
+depth and body ids into memory shared with the parent (a Linux ``memfd``: 15 bytes a pixel, copied once,
+instead of 14 MB pickled through the pipe at 1280x720) and answers with the camera pose and ``q`` of its
+robot; the parent makes the :class:`~rcm_edu.frame.Frame`.
 Other state of the sim (contacts, a payload, velocities) does not change a picture and is not mirrored.
 
 Requests and replies go through one thread of the parent that only waits on the pipe (a Unix socket
@@ -91,7 +92,7 @@ def _serve(conn: Connection, memory: int) -> None:  # pragma: no cover -- the wo
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the kernel's interrupt button is not for the worker
     from ._pybullet import pybullet
-    from .sim import RCMSim
+    from .sim import RCMSim, _camera_image
 
     sim, shared = None, None
     try:
@@ -112,7 +113,8 @@ def _serve(conn: Connection, memory: int) -> None:  # pragma: no cover -- the wo
                     pybullet.resetJointState(sim.robot_id, j, value, 0.0, physicsClientId=sim.client)
                 if q is not None:
                     sim.reset(q)
-                frame = sim.render(camera)
+                T = sim.camera_pose()
+                arrays = dict(zip(("rgb", "depth", "seg"), _camera_image(sim.client, camera, T), strict=True))
                 size = frame_bytes(camera.width, camera.height)
                 if shared is None or len(shared) < size:  # the parent has grown the file for this size
                     if shared is not None:
@@ -120,9 +122,9 @@ def _serve(conn: Connection, memory: int) -> None:  # pragma: no cover -- the wo
                     shared = mmap.mmap(memory, os.fstat(memory).st_size)
                 views = frame_views(shared, camera.width, camera.height)
                 for name, view in views.items():
-                    np.copyto(view, getattr(frame, name), casting="no")
-                del views, view  # no view of the map left: it can be closed and remapped
-                conn.send(("frame", frame.T_world_cam, frame.q))
+                    np.copyto(view, arrays[name], casting="no")  # RCMSim.render's arrays; the parent makes the Frame
+                del views, view, arrays  # no view of the map left: it can be closed and remapped
+                conn.send(("frame", T, sim.q))
             except (EOFError, OSError):
                 return
             except Exception as exc:  # noqa: BLE001 -- the parent gets the reason; the worker serves on
