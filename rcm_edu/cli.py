@@ -3,6 +3,10 @@
 Commands:
     student [OUT] [--force]   write the student version of the notebooks (answers removed) to OUT
                               (default: student/); notebooks already there are kept unless --force
+    nbgrader-source COURSE [--notebooks DIR]
+                              write the nbgrader source of each graded notebook (answers, autograder cells, hidden
+                              tests) to COURSE/source/<notebook>/, and grading/nbgrader_config.py to COURSE if it has
+                              none: then `nbgrader generate_assignment <notebook>` in COURSE (``make release``)
     demo [--out PNG] [--seed N] [--resolution WxH]
                               click each target's centre pixel headless (no browser, no 3-D view); print a table
                               (pixel, world point, tip error in mm) and write the camera view with the clicks marked
@@ -14,7 +18,11 @@ Commands:
 from __future__ import annotations
 
 import argparse
+import shutil
 from pathlib import Path
+
+#: The course's checkout: its notebooks/ and grading/ (the nbgrader configuration).
+REPO = Path(__file__).resolve().parent.parent
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,8 +31,11 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     student = commands.add_parser("student", help="write the student version of the notebooks")
     student.add_argument("out", nargs="?", default="student", type=Path)
-    student.add_argument("--notebooks", default=Path(__file__).resolve().parent.parent / "notebooks", type=Path)
+    student.add_argument("--notebooks", default=REPO / "notebooks", type=Path)
     student.add_argument("--force", action="store_true", help="replace notebooks already in OUT")
+    source = commands.add_parser("nbgrader-source", help="write the nbgrader source of the graded notebooks")
+    source.add_argument("course", type=Path, help="the nbgrader course directory")
+    source.add_argument("--notebooks", default=REPO / "notebooks", type=Path)
     demo = commands.add_parser("demo", help="click each target headless; print a table and write a PNG")
     demo.add_argument("--out", default=Path("click_demo.png"), type=Path, help="the PNG to write")
     demo.add_argument("--seed", default=0, type=int, help="the scene's seed")
@@ -44,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         for path, written in write_student_version(args.notebooks, args.out, overwrite=args.force).items():
             print(f"wrote {path}" if written else f"kept {path} (your own work; --force replaces it)")
+    elif args.command == "nbgrader-source":
+        return write_course_source(args.course, args.notebooks)
     elif args.command == "demo":
         return run_demo(args.out, args.seed, args.resolution)
     elif args.command == "app":
@@ -52,6 +65,27 @@ def main(argv: list[str] | None = None) -> int:
         given = {"port": args.port, "max_kernels": args.max_kernels, "idle_timeout": args.idle_timeout,
                  "cull_interval": args.cull_interval}
         return serve_app(**{name: value for name, value in given.items() if value is not None})
+    return 0
+
+
+def write_course_source(course: Path, notebooks: Path) -> int:
+    """Write the nbgrader source of ``notebooks`` into ``course`` (and its config if missing); print what was written.
+
+    Returns 2 when no notebook has a graded exercise (no ``points-N`` cell), else 0.
+    """
+    from .course import write_nbgrader_source
+
+    course.mkdir(parents=True, exist_ok=True)
+    config = course / "nbgrader_config.py"
+    if not config.exists():
+        shutil.copy(REPO / "grading" / "nbgrader_config.py", config)
+        print(f"wrote {config}")
+    written = write_nbgrader_source(notebooks, course)
+    if not written:
+        print(f"no graded notebook in {notebooks}: an exercise's check cell carries the tag points-N")
+        return 2
+    for assignment, path in written.items():
+        print(f"wrote {path} (assignment {assignment})")
     return 0
 
 
