@@ -1,8 +1,10 @@
-"""nbgrader's configuration for an rcm_edu course directory (this folder, or a copy of it: `make grading-course`).
+"""nbgrader's configuration for an rcm_edu course directory (``make release`` copies it into $(COURSE) if missing).
 
-The instructor's source (answers and hidden tests) lives in source/<assignment>/; `nbgrader generate_assignment`
-writes the student release to release/<assignment>/, `nbgrader autograde` grades submitted/<student>/<assignment>/
-into autograded/ and gradebook.db. Only source/ and this file are the course's to keep: the rest is made from them.
+The instructor's source (answers and hidden tests) is written from the course notebooks into source/<assignment>/
+(``python -m rcm_edu nbgrader-source COURSE``: one assignment per graded notebook, ``01_fk``, ``02_ik``, ...);
+`nbgrader generate_assignment` writes the student release to release/<assignment>/, `nbgrader autograde` grades
+submitted/<student>/<assignment>/ into autograded/ and gradebook.db. Only this file and the notebooks are the course's
+to keep: the rest is made from them.
 """
 
 c = get_config()  # noqa: F821 -- nbgrader's config loader defines get_config

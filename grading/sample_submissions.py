@@ -1,16 +1,19 @@
-"""Write sample submissions of the sample assignment into a course directory, for a trial run of the autograder.
+"""Write sample submissions of the course's first two assignments into a course directory, to try the autograder.
 
     python grading/sample_submissions.py COURSE_DIR
 
-COURSE_DIR holds nbgrader_config.py, source/rcm_sample/ and (after ``nbgrader generate_assignment rcm_sample``)
-release/rcm_sample/. This writes ``submitted/<student>/rcm_sample/rcm_sample.ipynb`` for five students:
+COURSE_DIR holds nbgrader_config.py, source/01_fk/ and source/02_ik/ (``python -m rcm_edu nbgrader-source``) and,
+after ``nbgrader generate_assignment``, release/01_fk/ and release/02_ik/. This writes
+``submitted/<student>/<assignment>/<assignment>.ipynb``:
 
-- ``right``: the instructor's answers, taken from source/ (the lines between the solution markers);
-- ``seed``: the seed's formulas, as the seed prints them (its A_B T, ``atan(y/x)``, ``f = 277`` and (640, 360));
-- ``borrowed``: answers that call rcm_edu's own functions (right on every case, not the student's work);
-- ``blank``: the release as handed out, nothing answered;
-- ``tampered``: the seed's answers with every test cell emptied (``nbgrader autograde`` grades its own copy of the
-  test cells, so this scores what ``seed`` scores).
+- ``right`` (both): the instructor's notebook as is (its answers, its own copy of the test cells);
+- ``blank`` (both): the release as handed out, nothing answered;
+- ``seed`` (both): the instructor's answers but one, the seed's formula as the seed prints it: 01's ``my_fk`` with the
+  seed's ``A_B T`` (its ``2`` and ``-sin θ1``), 02's ``my_ik`` with ``θ1 = atan(y/x)``, no limits;
+- ``borrowed`` (02): the instructor's answers but ``my_ik``, which returns rcm_edu's ``ik`` (right on every case, not
+  the student's work);
+- ``tampered`` (02): ``seed``'s answers with every test cell emptied (``nbgrader autograde`` grades its own copy of
+  the test cells, so this scores what ``seed`` scores).
 
 What each should score is in grading/README.md; tests/test_grading.py checks it. Standard library only.
 """
@@ -21,32 +24,25 @@ import json
 import sys
 from pathlib import Path
 
-ASSIGNMENT = "rcm_sample"
-
-#: The seed's answers (SEED-EN.md), by the grade_id of the answer cell.
+#: The seed's answers (SEED-EN.md), by assignment and the grade_id of the answer cell they replace.
 SEED_ANSWERS = {
-    "my_fk": '''def my_fk(q, l1):
+    "01_fk": {"answer-my_fk": '''def my_fk(q, l1):
     t1, t2, d = q
     c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
     W_A = np.array([[c1, -s1, 0, 0], [s1, c1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
     A_B = np.array([[c2, -s2, 0, 0], [0, 0, 2, 0], [-s1, -c2, 0, l1], [0, 0, 0, 1]])  # as printed
     B_C = np.array([[0, 0, -1, -d], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])
-    return W_A @ A_B @ B_C''',
-    "my_ik": '''def my_ik(p, l1):
+    return W_A @ A_B @ B_C'''},
+    "02_ik": {"answer-my_ik": '''def my_ik(p, l1):
     x, y, z = p
     return np.array([np.arctan(y / x), np.arctan((z - l1) / np.sqrt(x**2 + y**2)),
-                     np.sqrt(x**2 + y**2 + (z - l1) ** 2)])''',
-    "my_intrinsics": '''def my_intrinsics(width, height, fov_x_deg):
-    return np.array([[277.0, 0.0, 640.0], [0.0, 277.0, 360.0], [0.0, 0.0, 1.0]])''',
+                     np.sqrt(x**2 + y**2 + (z - l1) ** 2)])'''},
 }
 
-
-#: Answers that hand the work to the package: the checkers pass them, the graded hidden tests do not.
+#: An answer that hands the work to the package: its checker passes it, the graded hidden test does not.
 BORROWED_ANSWERS = {
-    "my_fk": "def my_fk(q, l1):\n    return fk(q, RCMParams(l1=l1))",
-    "my_ik": "from rcm_edu import ik\n\n\ndef my_ik(p, l1):\n    return ik(p, RCMParams(l1=l1))",
-    "my_intrinsics": "from rcm_edu import CameraSpec, PinholeCamera\n\n\ndef my_intrinsics(width, height, fov_x_deg):\n"
-                     "    return PinholeCamera.from_spec(CameraSpec(width, height, fov_x_deg)).K",
+    "02_ik": {"answer-my_ik": "from rcm_edu import RCMParams, ik\n\n\ndef my_ik(p, l1):\n"
+                              "    return ik(p, RCMParams(l1=l1))"},
 }
 
 
@@ -79,29 +75,40 @@ def submission(release: dict, answers: dict[str, str], empty_tests: bool = False
     return {**release, "cells": cells}
 
 
-def write_samples(course: Path) -> dict[str, Path]:
-    """Write the five sample submissions into ``course/submitted``; return each student's notebook path."""
-    name = f"{ASSIGNMENT}.ipynb"
-    source = json.loads((course / "source" / ASSIGNMENT / name).read_text(encoding="utf-8"))
-    release = json.loads((course / "release" / ASSIGNMENT / name).read_text(encoding="utf-8"))
-    notebooks = {
-        "right": submission(release, instructor_answers(source)),
-        "seed": submission(release, SEED_ANSWERS),
-        "borrowed": submission(release, BORROWED_ANSWERS),
-        "blank": release,
-        "tampered": submission(release, SEED_ANSWERS, empty_tests=True),
-    }
+def samples(source: dict, release: dict, assignment: str) -> dict[str, dict]:
+    """The sample submissions of ``assignment`` (see the module's docstring), by student."""
+    right = instructor_answers(source)
+    missing = {grade_id for table in (SEED_ANSWERS, BORROWED_ANSWERS) for grade_id in table.get(assignment, {})
+               if grade_id not in right}
+    if missing:
+        raise SystemExit(f"{assignment}: no answer cell {sorted(missing)} in the instructor's notebook")
+    notebooks = {"right": source, "blank": release}
+    if assignment in SEED_ANSWERS:
+        seed = {**right, **SEED_ANSWERS[assignment]}
+        notebooks["seed"] = submission(release, seed)
+        if assignment in BORROWED_ANSWERS:
+            notebooks["borrowed"] = submission(release, {**right, **BORROWED_ANSWERS[assignment]})
+            notebooks["tampered"] = submission(release, seed, empty_tests=True)
+    return notebooks
+
+
+def write_samples(course: Path) -> dict[tuple[str, str], Path]:
+    """Write the sample submissions into ``course/submitted``; return each (student, assignment)'s notebook path."""
     written = {}
-    for student, notebook in notebooks.items():
-        path = course / "submitted" / student / ASSIGNMENT / name
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(notebook, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
-        written[student] = path
+    for assignment in SEED_ANSWERS:
+        name = f"{assignment}.ipynb"
+        source, release = (json.loads((course / where / assignment / name).read_text(encoding="utf-8"))
+                           for where in ("source", "release"))
+        for student, notebook in samples(source, release, assignment).items():
+            path = course / "submitted" / student / assignment / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(notebook, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+            written[student, assignment] = path
     return written
 
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:
         sys.exit(__doc__)
-    for student, path in write_samples(Path(sys.argv[1])).items():
-        print(f"{student}: {path}")
+    for (student, assignment), path in write_samples(Path(sys.argv[1])).items():
+        print(f"{student} {assignment}: {path}")

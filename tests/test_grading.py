@@ -1,37 +1,39 @@
-"""The nbgrader round trip, from a fresh course directory: release, autograde, the marks stated in advance.
+"""The nbgrader round trip on the course notebooks, from a fresh course directory: the instructor's source written from
+notebooks/ (``python -m rcm_edu nbgrader-source``), the release, sample submissions, autograde, the marks stated in
+advance in grading/README.md.
 
 It needs nbgrader, which the course and test installs leave out (installed, it turns on instructor extensions in
 every Jupyter server of the environment): ``make test-grading`` makes .venv-grade (``pip install -e ".[grade]"``)
-and runs this file; set RCM_EDU_GRADE_VENV to use another venv. nbgrader runs as a subprocess of that venv, with
-its bin first on PATH (``nbgrader db`` and the kernels it starts are found by name there).
+and runs this file; set RCM_EDU_GRADE_VENV to use another venv, RCM_EDU_GRADING_NOTEBOOKS to grade another folder
+of course notebooks (a tagged copy, say). nbgrader runs as a subprocess of that venv, with its bin first on PATH
+(``nbgrader db`` and the kernels it starts are found by name there), outside the test mode, as on a grader's machine.
 """
 
 import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from rcm_edu.course import IGNORE_OUTPUT, stated_points
+
 REPO = Path(__file__).parent.parent
 GRADING = REPO / "grading"
 GRADE_VENV = Path(os.environ.get("RCM_EDU_GRADE_VENV", REPO / ".venv-grade")).resolve()
-ASSIGNMENT = "rcm_sample"
+NOTEBOOKS = Path(os.environ.get("RCM_EDU_GRADING_NOTEBOOKS", REPO / "notebooks")).resolve()
+ASSIGNMENTS = ("01_fk", "02_ik")
 
-#: The marks of grading/README.md, stated before the run: the seed's formulas pass exactly what they get right
-#: (the tip's x and y, targets with x < 0, the shape of K).
-EXPECTED = {
-    "right": {"test_fk_tip_xy": 1, "test_fk_tip_z": 1, "test_fk_pose": 2, "test_ik_front": 2, "test_ik_all": 2,
-              "test_K_shape": 1, "test_K_focal": 1, "test_K_centre": 1, "test_K_cameras": 1},
-    "seed": {"test_fk_tip_xy": 1, "test_fk_tip_z": 0, "test_fk_pose": 0, "test_ik_front": 2, "test_ik_all": 0,
-             "test_K_shape": 1, "test_K_focal": 0, "test_K_centre": 0, "test_K_cameras": 0},
+#: The marks of grading/README.md, stated before the run, as the graded cells (by grade_id, the checker's name) that
+#: score 0; every other graded cell scores its points. The seed's formula fails its exercise's check and nothing
+#: else (the cells below it adopt rcm_edu's answer); a borrowed answer passes every visible case and fails the hidden
+#: "your own answer" check; emptied test cells change nothing.
+EXPECTED_ZEROS = {
+    "01_fk": {"right": set(), "seed": {"check_fk"}},
+    "02_ik": {"right": set(), "seed": {"check_ik"}, "borrowed": {"check_ik"}, "tampered": {"check_ik"}},
 }
-EXPECTED["blank"] = dict.fromkeys(EXPECTED["right"], 0)
-# The package's own functions as answers: every visible case passes, the hidden "your own answer" checks do not.
-EXPECTED["borrowed"] = {**EXPECTED["right"], "test_fk_pose": 0, "test_ik_all": 0, "test_K_cameras": 0}
-EXPECTED["tampered"] = EXPECTED["seed"]  # the test cells emptied: nbgrader grades with its own copy
+BLANK = "every graded cell"  # the release untouched scores 0 everywhere
 
 pytestmark = pytest.mark.slow
 
@@ -46,92 +48,104 @@ def nbgrader_installed():
         pytest.skip(message)
 
 
-def run(args, course: Path, env: dict, timeout: float = 300) -> str:
+def run(args, course: Path, env: dict, timeout: float = 600) -> str:
     done = subprocess.run(args, cwd=course, env=env, capture_output=True, text=True, timeout=timeout)
     assert done.returncode == 0, f"{args} failed ({done.returncode}):\n{done.stdout}\n{done.stderr}"
     return done.stdout + done.stderr
 
 
-def cells(path: Path) -> list[dict]:
-    return json.loads(path.read_text(encoding="utf-8"))["cells"]
+def load(path: Path) -> dict:
+    return json.loads(path.read_text(encoding="utf-8"))
 
 
 def source(cell: dict) -> str:
     return "".join(cell["source"]) if isinstance(cell["source"], list) else cell["source"]
 
 
+def nbgrader(cell: dict) -> dict:
+    return cell.get("metadata", {}).get("nbgrader", {})
+
+
 @pytest.fixture(scope="module")
 def course(tmp_path_factory):
-    """A fresh course directory (the config and the instructor's source only), released and autograded."""
+    """A fresh course directory (the config and the source written from the course notebooks), released, the
+    sample submissions autograded."""
     root = tmp_path_factory.mktemp("course")
-    shutil.copy(GRADING / "nbgrader_config.py", root)
-    shutil.copytree(GRADING / "source", root / "source")
+    notebooks = tmp_path_factory.mktemp("notebooks")
+    for assignment in ASSIGNMENTS:
+        shutil.copy(NOTEBOOKS / f"{assignment}.ipynb", notebooks)
     home = tmp_path_factory.mktemp("home")  # no user-level Jupyter config or kernels from this machine
     env = {**os.environ, "PATH": f"{GRADE_VENV / 'bin'}{os.pathsep}{os.environ['PATH']}", "HOME": str(home),
            "JUPYTER_CONFIG_DIR": str(home / "config"), "JUPYTER_DATA_DIR": str(home / "data")}
     env.pop("RCM_EDU_TEST_MODE", None)
-    nbgrader = str(GRADE_VENV / "bin" / "nbgrader")
-    logs = {"validate": run([nbgrader, "validate", f"source/{ASSIGNMENT}/{ASSIGNMENT}.ipynb"], root, env),
-            "release": run([nbgrader, "generate_assignment", ASSIGNMENT, "--force"], root, env)}
-    run([sys.executable, str(GRADING / "sample_submissions.py"), str(root)], root, env)
-    logs["autograde"] = run([nbgrader, "autograde", ASSIGNMENT, "--force"], root, env)
-    table = run([str(GRADE_VENV / "bin" / "python"), str(GRADING / "scores.py"), str(root), ASSIGNMENT, "--json"],
-                root, env)
-    return {"root": root, "logs": logs, "scores": json.loads(table)}
+    python, nbgrader_bin = str(GRADE_VENV / "bin" / "python"), str(GRADE_VENV / "bin" / "nbgrader")
+    logs = {"source": run([python, "-m", "rcm_edu", "nbgrader-source", str(root), "--notebooks", str(notebooks)],
+                          root, env)}
+    for assignment in ASSIGNMENTS:
+        logs[f"release {assignment}"] = run([nbgrader_bin, "generate_assignment", assignment, "--force"], root, env)
+    run([python, str(GRADING / "sample_submissions.py"), str(root)], root, env)
+    scores = {}
+    for assignment in ASSIGNMENTS:
+        logs[f"autograde {assignment}"] = run([nbgrader_bin, "autograde", assignment, "--force"], root, env)
+        table = run([python, str(GRADING / "scores.py"), str(root), assignment, "--json"], root, env)
+        scores[assignment] = json.loads(table)
+    return {"root": root, "logs": logs, "scores": scores}
 
 
-def test_the_instructors_source_passes_its_own_tests(course):
-    assert "Success! Your notebook passes all the tests." in course["logs"]["validate"]
+def graded_points(course, assignment) -> dict[str, int]:
+    notebook = load(course["root"] / "source" / assignment / f"{assignment}.ipynb")
+    return {nbgrader(c)["grade_id"]: nbgrader(c)["points"] for c in notebook["cells"] if nbgrader(c).get("grade")}
 
 
-def test_the_release_has_no_answers_and_no_hidden_tests(course):
-    released = cells(course["root"] / "release" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb")
-    original = cells(course["root"] / "source" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb")
+@pytest.mark.parametrize("assignment", ASSIGNMENTS)
+def test_the_release_has_no_answers_no_hidden_tests_and_no_test_scaffolding(course, assignment):
+    released = load(course["root"] / "release" / assignment / f"{assignment}.ipynb")["cells"]
+    original = load(course["root"] / "source" / assignment / f"{assignment}.ipynb")["cells"]
     assert len(released) == len(original)
     text = "\n".join(source(c) for c in released)
+    secrets = 0
     for cell in original:
         body = source(cell)
         for begin, end in (("BEGIN SOLUTION", "END SOLUTION"), ("BEGIN HIDDEN TESTS", "END HIDDEN TESTS")):
-            if begin in body:
-                secret = body.split(begin)[1].split(end)[0].split("\n", 1)[1].rsplit("\n", 1)[0]
+            for part in body.split(begin)[1:]:
+                secret = part.split(end)[0].split("\n", 1)[1].rsplit("\n", 1)[0]
                 assert secret.strip() and secret not in text
-    assert "SOLUTION" not in text and "HIDDEN" not in text
-    stubs = [c for c in released if c.get("metadata", {}).get("nbgrader", {}).get("solution")]
-    assert len(stubs) == 3 and all('raise NotImplementedError("your code here")' in source(c) for c in stubs)
+                secrets += 1
+    assert secrets >= 2 * len(graded_points(course, assignment))  # each exercise: its answer and its hidden tests
+    assert "SOLUTION" not in text and "HIDDEN" not in text and IGNORE_OUTPUT not in text
+    stubs = [c for c in released if nbgrader(c).get("solution")]
+    assert stubs and all('raise NotImplementedError("your code here")' in source(c) for c in stubs)
     assert all(not c.get("outputs") for c in released if c["cell_type"] == "code")
+    assert all(nbgrader(c).get("locked") for c in released if not nbgrader(c).get("solution"))
 
 
-def test_the_points_stated_in_the_notebook_are_the_points_graded(course):
-    notebook = cells(course["root"] / "source" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb")
-    graded = [c for c in notebook if c.get("metadata", {}).get("nbgrader", {}).get("grade")]
-    assert {c["metadata"]["nbgrader"]["grade_id"]: c["metadata"]["nbgrader"]["points"] for c in graded} == \
-        EXPECTED["right"]
-    for cell in graded:  # each test cell opens with "# Test 1a (1 point): ..."
-        stated = int(source(cell).split("\n")[0].split(" (")[1].split(" point")[0])
-        assert stated == cell["metadata"]["nbgrader"]["points"], source(cell)
-    assert f"**{sum(EXPECTED['right'].values())} in all**" in source(notebook[0])
+@pytest.mark.parametrize("assignment", ASSIGNMENTS)
+def test_the_points_graded_are_the_points_the_notebook_states(course, assignment):
+    stated = stated_points(load(NOTEBOOKS / f"{assignment}.ipynb"))
+    assert stated and list(graded_points(course, assignment).values()) == [points for _, points in stated]
 
 
-@pytest.mark.parametrize("student", sorted(EXPECTED))
-def test_autograde_gives_each_submission_the_marks_stated_in_advance(course, student):
-    row = course["scores"][student]
-    assert row["cells"] == EXPECTED[student]
-    assert row["score"] == sum(EXPECTED[student].values()) and row["max_score"] == 12
+@pytest.mark.parametrize(("assignment", "student"),
+                         [(a, s) for a in ASSIGNMENTS for s in [*EXPECTED_ZEROS[a], "blank"]])
+def test_autograde_gives_each_submission_the_marks_stated_in_advance(course, assignment, student):
+    points = graded_points(course, assignment)
+    zeros = set(points) if student == "blank" else EXPECTED_ZEROS[assignment][student]
+    expected = {grade_id: 0 if grade_id in zeros else p for grade_id, p in points.items()}
+    row = course["scores"][assignment][student]
+    assert row["cells"] == expected
+    assert row["score"] == sum(expected.values()) and row["max_score"] == sum(points.values())
+
+
+def errors(course, student, assignment) -> dict[str, str]:
+    graded = load(course["root"] / "autograded" / student / assignment / f"{assignment}.ipynb")["cells"]
+    return {nbgrader(c)["grade_id"]: o["evalue"] for c in graded if nbgrader(c).get("grade")
+            for o in c.get("outputs", []) if o["output_type"] == "error"}
 
 
 def test_the_seeds_failures_carry_the_checkers_reports(course):
-    graded = cells(course["root"] / "autograded" / "seed" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb")
-    errors = {c["metadata"]["nbgrader"]["grade_id"]: o["evalue"] for c in graded if c["cell_type"] == "code"
-              for o in c.get("outputs", []) if o["output_type"] == "error"}
-    assert "FAIL check_ik: 184 of 400 cases fail" in errors["test_ik_all"]
-    assert "(640, 360) = (W/2, H/2)" in errors["test_K_centre"]
-    assert set(errors) == {name for name, points in EXPECTED["seed"].items() if points == 0}
+    assert errors(course, "seed", "01_fk")["check_fk"].startswith("FAIL check_fk:")
+    assert errors(course, "seed", "02_ik")["check_ik"].startswith("FAIL check_ik:")
 
 
-def test_borrowed_answers_fail_only_on_the_check_that_the_answer_is_the_students(course):
-    graded = cells(course["root"] / "autograded" / "borrowed" / ASSIGNMENT / f"{ASSIGNMENT}.ipynb")
-    errors = {c["metadata"]["nbgrader"]["grade_id"]: o["evalue"] for c in graded if c["cell_type"] == "code"
-              for o in c.get("outputs", []) if o["output_type"] == "error"}
-    assert errors == {"test_fk_pose": "my_fk calls rcm_edu's ('fk',): write the matrices yourself",
-                      "test_ik_all": "my_ik calls rcm_edu's ('ik',): solve for the joints yourself",
-                      "test_K_cameras": "my_intrinsics calls rcm_edu's ('PinholeCamera',): derive K yourself"}
+def test_a_borrowed_answer_fails_only_the_hidden_check_that_the_answer_is_the_students(course):
+    assert errors(course, "borrowed", "02_ik") == {"check_ik": "my_ik calls rcm_edu's ('ik',): write it yourself"}
