@@ -15,7 +15,7 @@ it, and any ``### BEGIN HIDDEN TESTS`` ... ``### END HIDDEN TESTS`` block.
 The same notebooks are the instructor's nbgrader source (:func:`nbgrader_notebook`,
 :func:`write_nbgrader_source`, ``make release``): the cell right after an answer that holds only
 imports and one ``check_*`` call, tagged ``points-N``, becomes a locked autograder cell worth N
-points (``assert result.ok``, then hidden tests: more cases where the checker counts them, and
+points (``assert outcome.ok``, then hidden tests: more cases where the checker counts them, and
 that the answer does not hand its work to rcm_edu); every other cell is locked. The notebook's
 first markdown cell states the points per exercise (``Points: 1.1 (2) · 1.2 (3)``). This module
 does not import nbgrader: the student's install has none.
@@ -274,6 +274,14 @@ def _more_cases(call: ast.Call, checker) -> str | None:
     return ast.unparse(ast.Call(call.func, call.args, [ast.keyword(k, v) for k, v in keywords.items()]))
 
 
+def _package_names_used(source: str, bindings: dict[str, str]) -> set[str]:
+    """The names bound to rcm_edu (``bindings``) that a cell's code refers to, as a name or an attribute."""
+    tree = ast.parse(source)
+    referred = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
+    referred |= {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
+    return referred & set(bindings)
+
+
 #: The name a graded cell binds to the checker's result (no course notebook uses it for anything else).
 GRADED_RESULT = "outcome"
 
@@ -296,18 +304,10 @@ def _autograder_source(source: str, answers: dict[str, str], bindings: dict[str,
     if more:
         hidden += [f"{GRADED_RESULT} = {more}", f"assert {GRADED_RESULT}.ok, {GRADED_RESULT}.message"]
     fn = call.args[0].id if call.args and isinstance(call.args[0], ast.Name) else None
-    if fn in answers:
-        tree = ast.parse(answers[fn])
-        referred = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
-        referred |= {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
-        allowed = sorted(referred & set(bindings))
+    if fn in answers and not _package_names_used(answers[fn], bindings):
         used = f"exercises.package_functions_used({fn})"
-        hidden.insert(0, "from rcm_edu import exercises")
-        if allowed:
-            hidden.append(f'assert set({used}) <= {set(allowed)!r}, f"{fn} calls rcm_edu\'s {{{used}}}: the answer may '
-                          f'use {", ".join(allowed)} only"')
-        else:
-            hidden.append(f'assert {used} == (), f"{fn} calls rcm_edu\'s {{{used}}}: write it yourself"')
+        hidden = ["from rcm_edu import exercises", *hidden,
+                  f'assert {used} == (), f"{fn} calls rcm_edu\'s {{{used}}}: write it yourself"']
     if hidden:
         lines += ["### BEGIN HIDDEN TESTS", *hidden, "### END HIDDEN TESTS"]
     return "\n".join(lines), call.func.attr
@@ -328,8 +328,8 @@ def nbgrader_notebook(notebook: dict, name: str = "notebook") -> dict:
     - a ``points-N`` cell (imports and one ``check_*`` call) becomes a locked autograder cell worth N points
       (grade_id the checker's name): the call bound to ``outcome`` and asserted, then between
       ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS`` the checker again with 5 times its cases and another
-      seed where it takes them, and ``exercises.package_functions_used(answer)`` held to what the instructor's answer
-      uses of rcm_edu (nothing, for most: the answer must be the student's own);
+      seed where it takes them, and, where the instructor's answer uses nothing of rcm_edu, that the student's does
+      not either (``exercises.package_functions_used(answer) == ()``: the answer must be the student's own);
     - every other cell is locked (grade_id ``cell-<its id>``).
 
     Outputs and widget state are cleared and ``# NBVAL_IGNORE_OUTPUT`` lines dropped. A notebook whose first

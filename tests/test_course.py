@@ -2,16 +2,36 @@
 
 import ast
 import json
+import re
 from pathlib import Path
 
 import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from rcm_edu.course import SOLUTION_TAG, close_when_testing, student_notebook, write_student_version
+from rcm_edu.course import (
+    IGNORE_OUTPUT,
+    SOLUTION_TAG,
+    cell_points,
+    cell_source,
+    close_when_testing,
+    defined_names,
+    is_checker_call,
+    nbgrader_notebook,
+    stated_points,
+    student_notebook,
+    write_student_version,
+)
+from rcm_edu.errors import InputError
 
 NOTEBOOK_DIR = Path(__file__).parent.parent / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
+#: ``NNx_*.ipynb`` notebooks are optional appendices (03x_renderer: the renderer's forensics), with 0 to 4 exercises.
+APPENDIX = re.compile(r"^\d\dx_")
+
+
+def is_appendix(path):
+    return bool(APPENDIX.match(path.name))
 
 
 def load(path):
@@ -26,7 +46,7 @@ def solution_cells(nb):
 def test_every_notebook_has_exercises_whose_answers_the_student_version_removes(path):
     nb = load(path)
     answers = solution_cells(nb)
-    assert 2 <= len(answers) <= 4, f"{path.name}: {len(answers)} exercise cells"
+    assert (0 if is_appendix(path) else 2) <= len(answers) <= 4, f"{path.name}: {len(answers)} exercise cells"
     student = student_notebook(nb)
     for original, stripped in zip(answers, solution_cells(student), strict=True):
         source = "".join(original["source"])
@@ -75,6 +95,19 @@ def test_close_when_testing_closes_only_under_the_test_suite(monkeypatch):
     assert all(t.closed for t in things)
 
 
+def checked_functions(nb):
+    """For each checker cell, the answer function it checks (its first argument, where an answer defines it)."""
+    answers = set().union(*(defined_names(cell_source(c)) for c in solution_cells(nb)))
+    checked = []
+    for cell in nb["cells"]:
+        source = cell_source(cell)
+        if cell["cell_type"] == "code" and is_checker_call(source):
+            call = ast.parse(source).body[-1].value
+            first = call.args[0].id if call.args and isinstance(call.args[0], ast.Name) else None
+            checked.append(first if first in answers else None)
+    return checked
+
+
 # 03 and 06 also run to the end (checked once: 28 s and 23 s on 2 busy cores); the test below guards them cheaply.
 @pytest.mark.parametrize("name", ["01_fk.ipynb", "02_ik.ipynb", "05_control.ipynb"])
 def test_student_version_runs_to_the_end_and_reports_each_open_exercise(tmp_path, name):
@@ -82,9 +115,13 @@ def test_student_version_runs_to_the_end_and_reports_each_open_exercise(tmp_path
     path = tmp_path / name
     nb = nbformat.read(path, as_version=4)
     NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
-    reports = [o.get("data", {}).get("text/plain", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs]
-    open_exercises = [r for r in reports if r.startswith("FAIL check_") and "not implemented yet" in r]
-    assert len(open_exercises) == len(solution_cells(load(path)))
+    checkers = [c for c in nb.cells if c.cell_type == "code" and is_checker_call(c.source)]
+    reports = ["".join(o.get("data", {}).get("text/plain", "") for o in c.outputs) for c in checkers]
+    checked = checked_functions(load(NOTEBOOK_DIR / name))
+    assert len(reports) == len(checked) and any(checked)
+    for report, function in zip(reports, checked, strict=True):
+        if function:  # its answer is the student version's `raise NotImplementedError`
+            assert report.startswith("FAIL check_") and "not implemented yet" in report, (function, report)
 
 
 def test_student_version_keeps_a_students_edited_notebook_unless_forced(tmp_path):
@@ -98,52 +135,38 @@ def test_student_version_keeps_a_students_edited_notebook_unless_forced(tmp_path
     assert all(forced.values()) and mine.read_text() != "my work"
 
 
-def top_level_names(source):
-    """Names a cell binds at top level (functions, classes, assignments, imports)."""
-    names = set()
-    for node in ast.parse(source).body:
-        if isinstance(node, ast.FunctionDef | ast.ClassDef):
-            names.add(node.name)
-        elif isinstance(node, ast.Import | ast.ImportFrom):
-            names.update((a.asname or a.name).split(".")[0] for a in node.names)
-        else:
-            names.update(n.id for n in ast.walk(node) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store))
-    return names
+def used_outside_adopt(source, names):
+    """The names of ``names`` that ``source`` uses other than as the student's function of an ``adopt`` call."""
+    tree = ast.parse(source)
+    adopted = {id(call.args[0]) for call in ast.walk(tree) if isinstance(call, ast.Call) and call.args
+               and getattr(call.func, "attr", getattr(call.func, "id", None)) == "adopt"}
+    return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in names and id(n) not in adopted}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_only_checker_calls_use_what_an_answer_defines(path):
+def test_only_checker_calls_and_adopt_use_what_an_answer_defines(path):
     # In the student version an answer cell defines a function that raises; a later cell that used the
-    # function (or anything else the cell binds) would crash the notebook before the next exercise.
+    # function (or anything else the cell binds) would crash the notebook before the next exercise. A checker
+    # reports the function's NotImplementedError; `exercises.adopt(fn, checker)` falls back to the package's answer.
     cells = [c for c in load(path)["cells"] if c["cell_type"] == "code"]
-    sources = ["".join(c["source"]) for c in cells]
+    sources = [cell_source(c) for c in cells]
     for i, cell in enumerate(cells):
         if SOLUTION_TAG not in cell.get("metadata", {}).get("tags", []):
             continue
-        defined = top_level_names(sources[i])
+        defined = defined_names(sources[i])
         assert defined, f"{path.name}: an exercise cell defines nothing"
         for later in sources[i + 1:]:
-            used = {n.id for n in ast.walk(ast.parse(later)) if isinstance(n, ast.Name)} & defined
+            used = used_outside_adopt(later, defined)
             if used:
                 assert is_checker_call(later), (
-                    f"{path.name}: a cell other than the checker call uses {sorted(used)}:\n{later}")
+                    f"{path.name}: a cell other than a checker call or an adopt uses {sorted(used)}:\n{later}")
 
 
-def is_checker_call(source: str) -> bool:
-    r"""Whether a cell is imports, then one call of a checker (``module.check_something(...)``).
-
-    >>> is_checker_call("import rcm_edu\nexercises.check_ik(my_ik)"), is_checker_call("cal.check_pivot(f)")
-    (True, True)
-    >>> is_checker_call("exercises.check_ik(my_ik)\nq = my_ik(p)"), is_checker_call("my_ik(p)")
-    (False, False)
-    """
-    *before, last = ast.parse(source).body or [None]
-    if not all(isinstance(s, (ast.Import, ast.ImportFrom)) for s in before):
-        return False
-    if not isinstance(last, ast.Expr) or not isinstance(last.value, ast.Call):
-        return False
-    func = last.value.func
-    return isinstance(func, ast.Attribute) and func.attr.startswith("check_")
+def test_a_cell_may_hand_an_answer_to_adopt_and_use_what_adopt_returns():
+    adopt = "ik = exercises.adopt(my_ik, exercises.check_ik)\nq = ik(p)"
+    assert used_outside_adopt(adopt, {"my_ik"}) == set()
+    assert used_outside_adopt(adopt + "\nmy_ik(p, 0.3)", {"my_ik"}) == {"my_ik"}
+    assert used_outside_adopt("from rcm_edu.exercises import adopt\nik = adopt(my_ik, check_ik)", {"my_ik"}) == set()
 
 
 def test_solution_markers_with_trailing_spaces_or_crlf_are_stripped_too():
@@ -152,3 +175,207 @@ def test_solution_markers_with_trailing_spaces_or_crlf_are_stripped_too():
     source = "def f():\r\n    # BEGIN SOLUTION  \r\n    return 42\r\n    # END SOLUTION \r\n"
     stripped = strip_solutions(source)
     assert "42" not in stripped and 'raise NotImplementedError("your code here")' in stripped
+
+
+SCAFFOLDING = {"nbval's marker": IGNORE_OUTPUT, "hidden tests": "HIDDEN TESTS", "the test-mode flag": "in_test_mode",
+               "a + 0.0 against -0": "+ 0.0"}
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_the_student_version_shows_no_test_scaffolding(path):
+    student = student_notebook(load(path))
+    for cell in student["cells"]:
+        if cell["cell_type"] == "code":
+            shown = [what for what, text in SCAFFOLDING.items() if text in cell_source(cell)]
+            assert not shown, f"{path.name}: the student sees {shown}:\n{cell_source(cell)}"
+
+
+def test_the_student_version_drops_nbvals_marker_with_its_reason_and_the_hidden_tests():
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_code_cell("# NBVAL_IGNORE_OUTPUT\n# (a live widget)\n# The 3-D view\nviewer.cell()"),
+        nbformat.v4.new_code_cell("x = 1\n# NBVAL_IGNORE_OUTPUT\nprint(x)"),
+        nbformat.v4.new_code_cell("exercises.check_fk(my_fk)\n### BEGIN HIDDEN TESTS\nassert 1 == 2\n"
+                                  "### END HIDDEN TESTS\n"),
+    ])
+    cells = [c["source"] for c in student_notebook(json.loads(nbformat.writes(nb)))["cells"]]
+    assert cells == ["# The 3-D view\nviewer.cell()", "x = 1\nprint(x)", "exercises.check_fk(my_fk)\n"]
+
+
+# --- The points stated up front and the nbgrader source -------------------------------------------------------------
+
+
+def points_problems(nb) -> list[str]:
+    """What is wrong with a notebook's points: each exercise's check cell tagged points-N, the first markdown cell
+    stating the same points in the same order."""
+    problems = []
+    tagged = [(cell_source(c), cell_points(c)) for c in nb["cells"] if cell_points(c) is not None]
+    problems += [f"a points-{n} cell is not imports and one check_*() call:\n{src}"
+                 for src, n in tagged if not is_checker_call(src)]
+    stated = stated_points(nb)
+    if stated is None:
+        problems.append("the first markdown cell states no points (a line `Points: 1.1 (2) · 1.2 (3)`)")
+    elif [n for _, n in stated] != [n for _, n in tagged]:
+        problems.append(f"the first markdown cell states {stated}, the points-N tags say {[n for _, n in tagged]}")
+    # Each answer is graded: a points-N cell between it and the next answer.
+    graded, pending = 0, False
+    for cell in nb["cells"]:
+        if SOLUTION_TAG in cell.get("metadata", {}).get("tags", []):
+            graded += pending
+            pending = True
+        elif cell_points(cell) is not None:
+            pending = False
+    if pending or graded:
+        problems.append(f"{graded + pending} answer(s) with no points-N check cell after them")
+    return problems
+
+
+GRADED = [p for p in NOTEBOOKS if solution_cells(load(p))]
+
+
+@pytest.mark.parametrize("path", GRADED, ids=[p.stem for p in GRADED])
+def test_the_points_stated_up_front_are_the_points_of_the_check_cells(path):
+    nb = load(path)
+    assert points_problems(nb) == [], path.name
+    graded = [c for c in nbgrader_notebook(nb, path.name)["cells"] if c["metadata"]["nbgrader"]["grade"]]
+    assert [c["metadata"]["nbgrader"]["points"] for c in graded] == [n for _, n in stated_points(nb)]
+
+
+def tag_like_the_course(nb, points: int = 2) -> dict:
+    """A copy of ``nb`` tagged as the conventions say: each checker cell after an answer worth ``points``, the first
+    markdown cell stating them."""
+    nb = json.loads(json.dumps(nb))
+    labels, answered = [], False
+    for cell in nb["cells"]:
+        tags = [t for t in cell.get("metadata", {}).get("tags", []) if not t.startswith("points-")]
+        if SOLUTION_TAG in tags:
+            answered = True
+        elif answered and cell["cell_type"] == "code" and is_checker_call(cell_source(cell)):
+            tags.append(f"points-{points}")
+            labels.append(f"{len(labels) + 1} ({points})")
+            answered = False
+        cell.setdefault("metadata", {})["tags"] = tags
+    first = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
+    text = re.sub(r"(?m)^.*Points.*:.*$", "", cell_source(first))
+    first["source"] = text.rstrip() + "\n\nPoints: " + " · ".join(labels)
+    return nb
+
+
+def test_the_points_check_passes_a_notebook_tagged_like_the_course_and_refuses_a_mismatch():
+    nb = tag_like_the_course(load(NOTEBOOK_DIR / "01_fk.ipynb"))
+    assert points_problems(nb) == []
+    assert sum(cell_points(c) is not None for c in nb["cells"]) == len(solution_cells(nb))
+    first = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
+    first["source"] = first["source"].replace("(2)", "(3)", 1)
+    assert points_problems(nb) and "states" in points_problems(nb)[0]
+    with pytest.raises(InputError, match="points"):
+        nbgrader_notebook(nb)
+    untagged = load(NOTEBOOK_DIR / "01_fk.ipynb")
+    for cell in untagged["cells"]:
+        cell.get("metadata", {})["tags"] = [t for t in cell.get("metadata", {}).get("tags", [])
+                                            if not t.startswith("points-")]
+    assert "answer(s) with no points-N check cell" in points_problems(untagged)[-1]
+
+
+OWN_FK = """def my_fk(q, l1):
+    # BEGIN SOLUTION
+    t1, t2, dd = q
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    W_A_T = np.array([[c1, -s1, 0, 0], [s1, c1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    A_B_T = np.array([[c2, -s2, 0, 0], [0, 0, 1, 0], [-s2, -c2, 0, l1], [0, 0, 0, 1]])
+    B_C_T = np.array([[0, 0, -1, -dd], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])
+    return W_A_T @ A_B_T @ B_C_T
+    # END SOLUTION"""
+#: An instructor's answer that uses the package (the exercise is about something else): the student's may too.
+PACKAGE_IK = """def my_ik(p, l1):
+    # BEGIN SOLUTION
+    return rcm_edu.ik(p, rcm_edu.RCMParams(l1=l1))
+    # END SOLUTION"""
+
+
+def course_notebook():
+    def cell(kind, source, tags=()):
+        new = nbformat.v4.new_code_cell if kind == "code" else nbformat.v4.new_markdown_cell
+        return new(source, metadata={"tags": list(tags)} if tags else {})
+
+    nb = nbformat.v4.new_notebook(cells=[
+        cell("md", "# 09 · A test\n\nPoints: 9.1 (2) · 9.2 (1)"),
+        cell("code", "import numpy as np\n\nimport rcm_edu\nfrom rcm_edu import exercises"),
+        cell("code", OWN_FK, ["solution"]),
+        cell("code", "exercises.check_fk(my_fk)", ["points-2"]),
+        cell("code", "# NBVAL_IGNORE_OUTPUT\n# (why)\nprint('not compared')"),
+        cell("code", PACKAGE_IK, ["solution"]),
+        cell("code", "from rcm_edu import exercises\n\nexercises.check_ik(my_ik)\n### BEGIN HIDDEN TESTS\n"
+                     "assert my_ik([0.0, 0.0, 0.2], 0.3).shape == (3,)\n### END HIDDEN TESTS", ["points-1"]),
+        cell("md", "The end."),
+    ])
+    return json.loads(nbformat.writes(nb))
+
+
+def run_cells(cells, replace: dict[str, str] | None = None) -> dict:
+    """Run the code cells in one namespace, an answer cell's source replaced where ``replace`` names its grade_id;
+    returns the AssertionError message (or None) of each graded cell."""
+    namespace, failures = {}, {}
+    for cell in cells:
+        meta = cell["metadata"]["nbgrader"]
+        if cell["cell_type"] != "code":
+            continue
+        source = (replace or {}).get(meta["grade_id"], cell["source"])
+        try:
+            exec(compile(source, meta["grade_id"], "exec"), namespace)
+        except AssertionError as exc:
+            failures[meta["grade_id"]] = str(exc)
+            continue
+        if meta["grade"]:
+            failures[meta["grade_id"]] = None
+    return failures
+
+
+def test_the_nbgrader_source_has_answer_cells_autograder_cells_and_locked_cells():
+    converted = nbgrader_notebook(course_notebook(), "09_test")["cells"]
+    meta = [c["metadata"]["nbgrader"] for c in converted]
+    assert all(m["schema_version"] == 3 for m in meta)
+    assert [m["grade_id"] for m in meta if m["solution"]] == ["answer-my_fk", "answer-my_ik"]
+    assert [(m["grade_id"], m["points"]) for m in meta if m["grade"]] == [("check_fk", 2), ("check_ik", 1)]
+    assert all(m["locked"] for m in meta if not m["solution"]) and not any(m["locked"] for m in meta if m["solution"])
+    assert len({m["grade_id"] for m in meta}) == len(meta)
+    fk_test = converted[3]["source"]
+    assert fk_test.startswith("outcome = exercises.check_fk(my_fk)\nassert outcome.ok, outcome.message\n")
+    hidden = fk_test.split("### BEGIN HIDDEN TESTS\n")[1].split("### END HIDDEN TESTS")[0]
+    assert "check_fk(my_fk, n=1000)" in hidden and "package_functions_used(my_fk) == ()" in hidden
+    ik_hidden = converted[6]["source"].split("### BEGIN HIDDEN TESTS")[1]
+    assert "check_ik(my_ik, n=2000)" in ik_hidden and "package_functions_used" not in ik_hidden
+    assert "assert my_ik([0.0, 0.0, 0.2], 0.3).shape == (3,)" in ik_hidden  # the notebook's own hidden test kept
+    assert converted[4]["source"] == "print('not compared')"
+
+
+def test_the_nbgrader_sources_grade_ids_stay_when_cells_are_added():
+    nb = course_notebook()
+    before = [c["metadata"]["nbgrader"]["grade_id"] for c in nbgrader_notebook(nb)["cells"]]
+    nb["cells"].insert(2, json.loads(nbformat.writes(nbformat.v4.new_notebook(
+        cells=[nbformat.v4.new_markdown_cell("A new paragraph.")])))["cells"][0])
+    after = [c["metadata"]["nbgrader"]["grade_id"] for c in nbgrader_notebook(nb)["cells"]]
+    assert after[:2] + after[3:] == before and after[2] not in before
+
+
+def test_the_autograder_cells_pass_the_right_answers_and_fail_wrong_and_borrowed_ones():
+    cells = nbgrader_notebook(course_notebook())["cells"]
+    assert run_cells(cells) == {"check_fk": None, "check_ik": None}
+    seed = OWN_FK.replace("[0, 0, 1, 0], [-s2", "[0, 0, 2, 0], [-s1")  # the seed's A_B T as printed
+    assert run_cells(cells, {"answer-my_fk": seed})["check_fk"].startswith("FAIL check_fk:")
+    borrowed = "def my_fk(q, l1):\n    return rcm_edu.fk(q, rcm_edu.RCMParams(l1=l1))"
+    assert run_cells(cells, {"answer-my_fk": borrowed}) == {
+        "check_fk": "my_fk calls rcm_edu's ('rcm_edu',): write it yourself", "check_ik": None}
+    # The visible part alone passes the borrowed answer: only the hidden test catches it.
+    visible = [{**c, "source": c["source"].split("### BEGIN HIDDEN TESTS")[0]} for c in cells]
+    assert run_cells(visible, {"answer-my_fk": borrowed})["check_fk"] is None
+    # An exercise whose instructor's answer uses rcm_edu (planning with its IK, say) grades what the answer
+    # achieves only: the student's may call the package too.
+    assert run_cells(cells, {"answer-my_ik": "from rcm_edu import ik\n\n\ndef my_ik(p, l1):\n"
+                                             "    return ik(p, rcm_edu.RCMParams(l1=l1))"})["check_ik"] is None
+
+
+def test_the_nbgrader_source_refuses_a_points_cell_that_is_not_a_checker_call():
+    nb = course_notebook()
+    nb["cells"][3]["source"] = "result = exercises.check_fk(my_fk)\nprint(result)"
+    with pytest.raises(InputError, match="one check_\\*\\(\\) call"):
+        nbgrader_notebook(nb)
