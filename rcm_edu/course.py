@@ -248,8 +248,8 @@ def _package_bindings(sources: list[str]) -> dict[str, str]:
 
 def _resolve_checker(call: ast.Call, bindings: dict[str, str], where: str):
     """The checker function a check cell calls (``exercises.check_fk`` -> rcm_edu.exercises.check_fk)."""
-    owner = call.func.value
-    path = bindings.get(owner.id, "") if isinstance(owner, ast.Name) else ""
+    first, *rest = ast.unparse(call.func.value).split(".")  # exercises, cal, rcm_edu.exercises, ...
+    path = ".".join([bindings.get(first, ""), *rest])
     try:
         return getattr(importlib.import_module(path), call.func.attr)
     except (ImportError, AttributeError, ValueError) as exc:
