@@ -379,3 +379,23 @@ def test_the_nbgrader_source_refuses_a_points_cell_that_is_not_a_checker_call():
     nb["cells"][3]["source"] = "result = exercises.check_fk(my_fk)\nprint(result)"
     with pytest.raises(InputError, match="one check_\\*\\(\\) call"):
         nbgrader_notebook(nb)
+
+
+def test_the_command_line_writes_the_nbgrader_source_of_the_graded_notebooks_only(tmp_path, capsys):
+    from rcm_edu.cli import main
+
+    notebooks = tmp_path / "notebooks"
+    notebooks.mkdir()
+    nb = course_notebook()
+    (notebooks / "09_test.ipynb").write_text(json.dumps(nb))
+    (notebooks / "10_ungraded.ipynb").write_text(json.dumps(load(NOTEBOOK_DIR / "01_fk.ipynb") | {"cells": []}))
+    course = tmp_path / "course"
+    assert main(["nbgrader-source", str(course), "--notebooks", str(notebooks)]) == 0
+    assert sorted(p.relative_to(course).as_posix() for p in course.rglob("*") if p.is_file()) == [
+        "nbgrader_config.py", "source/09_test/09_test.ipynb"]
+    written = load(course / "source" / "09_test" / "09_test.ipynb")
+    assert written == nbgrader_notebook(nb)
+    nbformat.validate(nbformat.from_dict(written))
+    (notebooks / "09_test.ipynb").unlink()
+    assert main(["nbgrader-source", str(course), "--notebooks", str(notebooks)]) == 2
+    assert "no graded notebook" in capsys.readouterr().out
