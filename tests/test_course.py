@@ -177,8 +177,8 @@ def test_solution_markers_with_trailing_spaces_or_crlf_are_stripped_too():
     assert "42" not in stripped and 'raise NotImplementedError("your code here")' in stripped
 
 
-SCAFFOLDING = {"nbval's marker": IGNORE_OUTPUT, "hidden tests": "HIDDEN TESTS", "the test-mode flag": "in_test_mode",
-               "a + 0.0 against -0": "+ 0.0"}
+SCAFFOLDING = {"nbval's marker": re.escape(IGNORE_OUTPUT), "hidden tests": "HIDDEN TESTS",
+               "the test-mode flag": "in_test_mode", "a + 0.0 against -0": r"\+\s*0\.0(?![\d.])"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
@@ -186,8 +186,14 @@ def test_the_student_version_shows_no_test_scaffolding(path):
     student = student_notebook(load(path))
     for cell in student["cells"]:
         if cell["cell_type"] == "code":
-            shown = [what for what, text in SCAFFOLDING.items() if text in cell_source(cell)]
+            shown = [what for what, pattern in SCAFFOLDING.items() if re.search(pattern, cell_source(cell))]
             assert not shown, f"{path.name}: the student sees {shown}:\n{cell_source(cell)}"
+
+
+def test_the_scaffolding_patterns_find_a_plus_zero_and_not_a_small_number():
+    found = [bool(re.search(SCAFFOLDING["a + 0.0 against -0"], text)) for text in
+             ("print(x + 0.0)", "q = q+0.0", "v = 0.04 * a + 0.01 * b", "y = x + 0.05")]
+    assert found == [True, True, False, False]
 
 
 def test_the_student_version_drops_nbvals_marker_with_its_reason_and_the_hidden_tests():
