@@ -257,20 +257,34 @@ def _resolve_checker(call: ast.Call, bindings: dict[str, str], where: str):
                          f"of rcm_edu ({exc})") from None
 
 
-def _more_cases(call: ast.Call, checker) -> str | None:
-    """The same checker call with HIDDEN_FACTOR times its cases and another seed, or None if it takes neither."""
-    given = {k.arg: k.value for k in call.keywords}
-    keywords, changed = dict(given), False
+def hidden_keywords(checker, given: dict | None = None) -> dict[str, int]:
+    """The keyword arguments with which a graded cell's hidden part runs ``checker`` again: HIDDEN_FACTOR times each
+    count of cases it takes (``n``, ``n_*``, ``per_*``) and another ``seed``; ``given`` holds the values the visible
+    call passes (else the defaults count). Empty when the checker takes neither.
+
+    >>> from rcm_edu.exercises import check_fk, check_intrinsics
+    >>> hidden_keywords(check_fk), hidden_keywords(check_fk, {"n": 10}), hidden_keywords(check_intrinsics)
+    ({'n': 1000}, {'n': 50}, {})
+    """
+    given, out = given or {}, {}
     for name, parameter in list(inspect.signature(checker).parameters.items())[1:]:
-        default = given[name].value if isinstance(given.get(name), ast.Constant) else parameter.default
-        if not isinstance(default, int) or isinstance(default, bool):
+        value = given.get(name, parameter.default)
+        if not isinstance(value, int) or isinstance(value, bool):
             continue
         if _COUNT_PARAMETER.match(name):
-            keywords[name], changed = ast.Constant(HIDDEN_FACTOR * default), True
+            out[name] = HIDDEN_FACTOR * value
         elif name == "seed":
-            keywords[name], changed = ast.Constant(default + SEED_OFFSET), True
-    if not changed:
+            out[name] = value + SEED_OFFSET
+    return out
+
+
+def _more_cases(call: ast.Call, checker) -> str | None:
+    """The same checker call with :func:`hidden_keywords`, or None if the checker takes no count and no seed."""
+    given = {k.arg: k.value.value for k in call.keywords if isinstance(k.value, ast.Constant)}
+    more = hidden_keywords(checker, given)
+    if not more:
         return None
+    keywords = {k.arg: k.value for k in call.keywords} | {name: ast.Constant(v) for name, v in more.items()}
     return ast.unparse(ast.Call(call.func, call.args, [ast.keyword(k, v) for k, v in keywords.items()]))
 
 

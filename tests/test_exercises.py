@@ -512,8 +512,9 @@ def test_adopt_keeps_a_passing_answer_and_replaces_a_failing_one(capsys):
     np.testing.assert_allclose(tip_position(fallback(p, 0.3)), p, atol=1e-12)
 
 
-@pytest.mark.parametrize("checker", [c for c, *_ in CASES], ids=[c[0].__name__ for c in CASES])
-def test_the_fallback_of_every_checker_passes_it(checker, capsys):
+@pytest.mark.parametrize("name", sorted(exercises.CHECKERS))
+def test_the_fallback_of_every_checker_passes_it(name, capsys):
+    checker = exercises.CHECKERS[name]
     adopted = exercises.adopt(not_implemented, checker)
     assert "does not pass yet" in capsys.readouterr().out
     assert checker(adopted).ok
@@ -522,8 +523,8 @@ def test_the_fallback_of_every_checker_passes_it(checker, capsys):
 def test_every_checker_has_a_fallback_and_adopt_refuses_other_checkers():
     from rcm_edu.errors import InputTypeError
 
-    assert set(exercises.ANSWERS) == {n for n in exercises.__all__ if n.startswith("check_")}
-    assert {c.__name__ for c, *_ in CASES} == set(exercises.ANSWERS)
+    assert set(exercises.ANSWERS) == set(exercises.CHECKERS) == {n for n in exercises.__all__ if n.startswith("check_")}
+    assert {c.__name__ for c, *_ in CASES} <= set(exercises.ANSWERS)  # the others: tests/test_exercises_nb*.py
     with pytest.raises(InputTypeError, match="checker must be one of"):
         exercises.adopt(right_ik, lambda f: exercises.check_ik(f))
     with pytest.raises(InputTypeError, match="student_fn must be a function"):
@@ -568,3 +569,20 @@ def test_package_functions_used_finds_the_package_behind_an_answer():
 
     assert exercises.package_functions_used(lambda w, h, fov: PinholeCamera.from_spec(CameraSpec(w, h, fov)).K) == \
         ("PinholeCamera",)
+
+
+# -- the graded hidden tests --
+
+
+@pytest.mark.parametrize("name", sorted(exercises.CHECKERS))
+def test_the_packages_answer_passes_the_hidden_cases_a_graded_cell_runs(name):
+    # An nbgrader test cell runs its checker again on 5 times the cases (rcm_edu.course.hidden_keywords): a right
+    # answer that fails there scores 0 for a student who wrote it, so the package's answer must pass them.
+    from rcm_edu.course import hidden_keywords
+
+    checker = exercises.CHECKERS[name]
+    more = hidden_keywords(checker)
+    if not more:
+        pytest.skip(f"{name} takes no count of cases")
+    result = checker(exercises.ANSWERS[name], **more)
+    assert result.ok, result.message
