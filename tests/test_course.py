@@ -108,8 +108,13 @@ def checked_functions(nb):
     return checked
 
 
-# 03 and 06 also run to the end (checked once: 28 s and 23 s on 2 busy cores); the test below guards them cheaply.
-@pytest.mark.parametrize("name", ["01_fk.ipynb", "02_ik.ipynb", "05_control.ipynb"])
+#: The notebooks whose student version runs in seconds (measured on 2 busy cores: 4 s each); the others (16-23 s
+#: each for 03, 04 and 06) run under `make test-slow`, and so does every new notebook until it is measured.
+QUICK_TO_RUN = {"01_fk.ipynb", "02_ik.ipynb", "04b_teleop.ipynb", "05_control.ipynb"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(p.name, marks=() if p.name in QUICK_TO_RUN else pytest.mark.slow)
+                                  for p in NOTEBOOKS])
 def test_student_version_runs_to_the_end_and_reports_each_open_exercise(tmp_path, name):
     write_student_version(NOTEBOOK_DIR, tmp_path)
     path = tmp_path / name
