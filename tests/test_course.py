@@ -19,6 +19,7 @@ from rcm_edu.course import (
     is_checker_call,
     nbgrader_notebook,
     stated_points,
+    strip_hidden_tests,
     student_notebook,
     write_student_version,
 )
@@ -102,14 +103,14 @@ def checked_functions(nb):
     for cell in nb["cells"]:
         source = cell_source(cell)
         if cell["cell_type"] == "code" and is_checker_call(source):
-            call = ast.parse(source).body[-1].value
+            call = ast.parse(strip_hidden_tests(source)).body[-1].value
             first = call.args[0].id if call.args and isinstance(call.args[0], ast.Name) else None
             checked.append(first if first in answers else None)
     return checked
 
 
-#: The notebooks whose student version runs in seconds (measured on 2 busy cores: 4 s each); the others (16-23 s
-#: each for 03, 04 and 06) run under `make test-slow`, and so does every new notebook until it is measured.
+#: The notebooks whose student version runs in seconds (measured on 2 busy cores: 4 s each); the others (16 to 48 s
+#: each for 03, 04, 06 and 07) run under `make test-slow`, and so does every new notebook until it is measured.
 QUICK_TO_RUN = {"01_fk.ipynb", "02_ik.ipynb", "04b_teleop.ipynb", "05_control.ipynb"}
 
 
