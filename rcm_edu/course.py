@@ -49,6 +49,8 @@ _POINTS_TAG = re.compile(r"^points-(\d+)$")
 #: The line of a notebook's first markdown cell that states the points, ``Points: 1.1 (2) · 1.2 (3)``.
 _POINTS_LINE = re.compile(r"^[*_ ]*Points[*_ ]*:[*_ ]*(?P<items>.*)$", re.M)
 _POINTS_ITEM = re.compile(r"(?P<label>[\w.]+)\s*\((?P<points>\d+)\)")
+#: A markdown heading that opens an exercise, ``### Exercise 2.1 — the IK in numpy``.
+_EXERCISE_HEADING = re.compile(r"^#+.*?\bExercise (?P<label>\w+\.\w+)", re.M | re.I)
 #: A checker's parameters that count its cases (the hidden tests multiply them) and that seed them (changed).
 _COUNT_PARAMETER = re.compile(r"^(n|n_\w+|per_\w+)$")
 HIDDEN_FACTOR = 5
@@ -182,6 +184,34 @@ def stated_points(notebook: dict) -> list[tuple[str, int]] | None:
     if not match:
         return None
     return [(m["label"], int(m["points"])) for m in _POINTS_ITEM.finditer(match["items"])]
+
+
+def graded_points(notebook: dict) -> list[tuple[str | None, int]]:
+    """Each ``points-N`` cell's exercise (the last ``Exercise X.Y`` heading above it, None before any) and points."""
+    label, graded = None, []
+    for cell in notebook["cells"]:
+        if cell["cell_type"] == "markdown":
+            label = ([m["label"] for m in _EXERCISE_HEADING.finditer(cell_source(cell))] or [label])[-1]
+        elif (points := cell_points(cell)) is not None:
+            graded.append((label, points))
+    return graded
+
+
+def points_disagreement(notebook: dict) -> str | None:
+    """Why the points the first markdown cell states are not those the ``points-N`` cells carry, or None if they are.
+
+    Matched by exercise where every check cell sits under its own ``Exercise X.Y`` heading (the exercises may come in
+    another order than their numbers), else in order.
+    """
+    stated, graded = stated_points(notebook), graded_points(notebook)
+    if stated is None:
+        return None if not graded else (f"the points-N cells carry {graded}, the first markdown cell states none "
+                                        "(a line `Points: 1.1 (2) · 1.2 (3)`)")
+    labels = [label for label, _ in graded]
+    by_label = None not in labels and len(set(labels)) == len(labels)
+    if (sorted(stated) == sorted(graded)) if by_label else ([n for _, n in stated] == [n for _, n in graded]):
+        return None
+    return f"the first markdown cell states the points {stated}, the points-N cells under their exercises {graded}"
 
 
 def _checker_call(source: str) -> ast.Call | None:
@@ -350,11 +380,9 @@ def nbgrader_notebook(notebook: dict, name: str = "notebook") -> dict:
     markdown cell states other points than its tags carry is refused (:class:`~rcm_edu.errors.InputError`).
     """
     cells = notebook["cells"]
-    stated = stated_points(notebook)
-    tagged = [p for p in map(cell_points, cells) if p is not None]
-    if [p for _, p in stated or []] != tagged:
-        raise InputError(f"{name}: the first markdown cell states the points {stated}, the points-N tags say "
-                         f"{tagged}: make them agree (a line `Points: 1.1 (2) · 1.2 (3)`)")
+    disagreement = points_disagreement(notebook)
+    if disagreement:
+        raise InputError(f"{name}: {disagreement}: make them agree")
     sources = [cell_source(c) for c in cells]
     code = [s for c, s in zip(cells, sources, strict=True) if c["cell_type"] == "code"]
     if any(GRADED_RESULT in defined_names(s) for s in code):

@@ -16,8 +16,10 @@ from rcm_edu.course import (
     cell_source,
     close_when_testing,
     defined_names,
+    graded_points,
     is_checker_call,
     nbgrader_notebook,
+    points_disagreement,
     stated_points,
     strip_hidden_tests,
     student_notebook,
@@ -223,11 +225,10 @@ def points_problems(nb) -> list[str]:
     tagged = [(cell_source(c), cell_points(c)) for c in nb["cells"] if cell_points(c) is not None]
     problems += [f"a points-{n} cell is not imports and one check_*() call:\n{src}"
                  for src, n in tagged if not is_checker_call(src)]
-    stated = stated_points(nb)
-    if stated is None:
+    if stated_points(nb) is None:
         problems.append("the first markdown cell states no points (a line `Points: 1.1 (2) · 1.2 (3)`)")
-    elif [n for _, n in stated] != [n for _, n in tagged]:
-        problems.append(f"the first markdown cell states {stated}, the points-N tags say {[n for _, n in tagged]}")
+    elif points_disagreement(nb):
+        problems.append(points_disagreement(nb))
     # Each answer is graded: a points-N cell between it and the next answer.
     graded, pending = 0, False
     for cell in nb["cells"]:
@@ -249,27 +250,46 @@ def test_the_points_stated_up_front_are_the_points_of_the_check_cells(path):
     nb = load(path)
     assert points_problems(nb) == [], path.name
     graded = [c for c in nbgrader_notebook(nb, path.name)["cells"] if c["metadata"]["nbgrader"]["grade"]]
-    assert [c["metadata"]["nbgrader"]["points"] for c in graded] == [n for _, n in stated_points(nb)]
+    assert [c["metadata"]["nbgrader"]["points"] for c in graded] == [n for _, n in graded_points(nb)]
+    assert sum(n for _, n in graded_points(nb)) == sum(n for _, n in stated_points(nb))
 
 
 def tag_like_the_course(nb, points: int = 2) -> dict:
     """A copy of ``nb`` tagged as the conventions say: each checker cell after an answer worth ``points``, the first
     markdown cell stating them."""
     nb = json.loads(json.dumps(nb))
-    labels, answered = [], False
+    answered = False
     for cell in nb["cells"]:
         tags = [t for t in cell.get("metadata", {}).get("tags", []) if not t.startswith("points-")]
         if SOLUTION_TAG in tags:
             answered = True
         elif answered and cell["cell_type"] == "code" and is_checker_call(cell_source(cell)):
             tags.append(f"points-{points}")
-            labels.append(f"{len(labels) + 1} ({points})")
             answered = False
         cell.setdefault("metadata", {})["tags"] = tags
     first = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
     text = re.sub(r"(?m)^.*Points.*:.*$", "", cell_source(first))
-    first["source"] = text.rstrip() + "\n\nPoints: " + " · ".join(labels)
+    first["source"] = text.rstrip() + "\n\nPoints: " + " · ".join(f"{label} ({n})" for label, n in graded_points(nb))
     return nb
+
+
+def test_points_match_by_exercise_heading_when_the_exercises_come_out_of_their_numbers_order():
+    def notebook(*cells):
+        return {"cells": [{"cell_type": "code", "source": "exercises.check_x(f)", "metadata": {"tags": [c]}}
+                          if c.startswith("points-") else {"cell_type": "markdown", "source": c, "metadata": {}}
+                          for c in cells]}
+
+    stated = "# 02\n\nPoints: 2.1 (3) · 2.2 (3) · 2.3 (4)"
+    out_of_order = notebook(stated, "### Exercise 2.1", "points-3", "### Exercise 2.3", "points-4",
+                            "### Exercise 2.2 — by hand", "points-3")
+    assert points_disagreement(out_of_order) is None
+    swapped = notebook(stated, "### Exercise 2.1", "points-3", "### Exercise 2.3", "points-3",
+                       "### Exercise 2.2", "points-4")
+    assert "2.3" in points_disagreement(swapped)
+    without_headings = notebook(stated, "points-3", "points-4", "points-3")  # then in order
+    assert points_disagreement(without_headings) is not None
+    assert points_disagreement(notebook(stated, "points-3", "points-3", "points-4")) is None
+    assert "states none" in points_disagreement(notebook("# 02", "points-3"))
 
 
 def test_the_points_check_passes_a_notebook_tagged_like_the_course_and_refuses_a_mismatch():

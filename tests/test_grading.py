@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from rcm_edu.course import IGNORE_OUTPUT, stated_points
+from rcm_edu.course import IGNORE_OUTPUT, graded_points, stated_points
 
 REPO = Path(__file__).parent.parent
 GRADING = REPO / "grading"
@@ -92,7 +92,7 @@ def course(tmp_path_factory):
     return {"root": root, "logs": logs, "scores": scores}
 
 
-def graded_points(course, assignment) -> dict[str, int]:
+def points_by_grade_id(course, assignment) -> dict[str, int]:
     notebook = load(course["root"] / "source" / assignment / f"{assignment}.ipynb")
     return {nbgrader(c)["grade_id"]: nbgrader(c)["points"] for c in notebook["cells"] if nbgrader(c).get("grade")}
 
@@ -111,7 +111,7 @@ def test_the_release_has_no_answers_no_hidden_tests_and_no_test_scaffolding(cour
                 secret = part.split(end)[0].split("\n", 1)[1].rsplit("\n", 1)[0]
                 assert secret.strip() and secret not in text
                 secrets += 1
-    assert secrets >= 2 * len(graded_points(course, assignment))  # each exercise: its answer and its hidden tests
+    assert secrets >= 2 * len(points_by_grade_id(course, assignment))  # each exercise: its answer and its hidden tests
     assert "SOLUTION" not in text and "HIDDEN" not in text and IGNORE_OUTPUT not in text
     stubs = [c for c in released if nbgrader(c).get("solution")]
     assert stubs and all('raise NotImplementedError("your code here")' in source(c) for c in stubs)
@@ -121,14 +121,16 @@ def test_the_release_has_no_answers_no_hidden_tests_and_no_test_scaffolding(cour
 
 @pytest.mark.parametrize("assignment", ASSIGNMENTS)
 def test_the_points_graded_are_the_points_the_notebook_states(course, assignment):
-    stated = stated_points(load(NOTEBOOKS / f"{assignment}.ipynb"))
-    assert stated and list(graded_points(course, assignment).values()) == [points for _, points in stated]
+    notebook = load(NOTEBOOKS / f"{assignment}.ipynb")
+    graded = list(points_by_grade_id(course, assignment).values())
+    assert graded == [points for _, points in graded_points(notebook)]
+    assert sum(graded) == sum(points for _, points in stated_points(notebook))
 
 
 @pytest.mark.parametrize(("assignment", "student"),
                          [(a, s) for a in ASSIGNMENTS for s in [*EXPECTED_ZEROS[a], "blank"]])
 def test_autograde_gives_each_submission_the_marks_stated_in_advance(course, assignment, student):
-    points = graded_points(course, assignment)
+    points = points_by_grade_id(course, assignment)
     zeros = set(points) if student == "blank" else EXPECTED_ZEROS[assignment][student]
     expected = {grade_id: 0 if grade_id in zeros else p for grade_id, p in points.items()}
     row = course["scores"][assignment][student]
