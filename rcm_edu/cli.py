@@ -71,16 +71,24 @@ def main(argv: list[str] | None = None) -> int:
 def write_course_source(course: Path, notebooks: Path) -> int:
     """Write the nbgrader source of ``notebooks`` into ``course`` (and its config if missing); print what was written.
 
-    Returns 2 when no notebook has a graded exercise (no ``points-N`` cell), else 0.
+    Returns 2 when a notebook's points disagree, no notebook has a graded exercise (no ``points-N`` cell) or the
+    course has no config and this is no clone of the course (no grading/nbgrader_config.py to copy), else 0.
     """
     from .course import write_nbgrader_source
 
+    config, template = course / "nbgrader_config.py", REPO / "grading" / "nbgrader_config.py"
+    if not config.exists() and not template.exists():
+        print(f"no {config} and no {template} to copy: run from a clone of the course, or write the config")
+        return 2
     course.mkdir(parents=True, exist_ok=True)
-    config = course / "nbgrader_config.py"
     if not config.exists():
-        shutil.copy(REPO / "grading" / "nbgrader_config.py", config)
+        shutil.copy(template, config)
         print(f"wrote {config}")
-    written = write_nbgrader_source(notebooks, course)
+    try:
+        written = write_nbgrader_source(notebooks, course)
+    except ValueError as exc:  # rcm_edu.errors.InputError: a notebook the converter cannot grade, and why
+        print(exc)
+        return 2
     if not written:
         print(f"no graded notebook in {notebooks}: an exercise's check cell carries the tag points-N")
         return 2

@@ -428,6 +428,11 @@ def test_the_command_line_writes_the_nbgrader_source_of_the_graded_notebooks_onl
     written = load(course / "source" / "09_test" / "09_test.ipynb")
     assert written == nbgrader_notebook(nb)
     nbformat.validate(nbformat.from_dict(written))
+    wrong = nb | {"cells": [nb["cells"][0] | {"source": "# 09\n\nPoints: 9.1 (2) · 9.2 (2)"}, *nb["cells"][1:]]}
+    (notebooks / "09_test.ipynb").write_text(json.dumps(wrong))
+    capsys.readouterr()
+    assert main(["nbgrader-source", str(course), "--notebooks", str(notebooks)]) == 2
+    assert "09_test.ipynb: the first markdown cell states the points" in capsys.readouterr().out
     (notebooks / "09_test.ipynb").unlink()
     assert main(["nbgrader-source", str(course), "--notebooks", str(notebooks)]) == 2
     assert "no graded notebook" in capsys.readouterr().out
