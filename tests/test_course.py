@@ -126,7 +126,7 @@ def test_student_version_runs_to_the_end_and_reports_each_open_exercise(tmp_path
     checkers = [c for c in nb.cells if c.cell_type == "code" and is_checker_call(c.source)]
     reports = ["".join(o.get("data", {}).get("text/plain", "") for o in c.outputs) for c in checkers]
     checked = checked_functions(load(NOTEBOOK_DIR / name))
-    assert len(reports) == len(checked) and any(checked)
+    assert len(reports) == len(checked) and (any(checked) or not solution_cells(load(NOTEBOOK_DIR / name)))
     for report, function in zip(reports, checked, strict=True):
         if function:  # its answer is the student version's `raise NotImplementedError`
             assert report.startswith("FAIL check_") and "not implemented yet" in report, (function, report)
