@@ -111,9 +111,9 @@ def checked_functions(nb):
     return checked
 
 
-#: The notebooks whose student version runs in seconds (measured on 2 busy cores: 4 s each); the others (16 to 48 s
-#: each for 03, 04, 06 and 07) run under `make test-slow`, and so does every new notebook until it is measured.
-QUICK_TO_RUN = {"01_fk.ipynb", "02_ik.ipynb", "04b_teleop.ipynb", "05_control.ipynb"}
+#: The notebooks whose student version runs in seconds (measured on 2 busy cores: 4 s each); the others (03x 9 s, 04
+#: 16 s, 06 37 s, 07 64 s) run under `make test-slow`, and so does every new notebook until it is measured.
+QUICK_TO_RUN = {"01_fk.ipynb", "02_ik.ipynb", "03_camera.ipynb", "04b_teleop.ipynb", "05_control.ipynb"}
 
 
 @pytest.mark.parametrize("name", [pytest.param(p.name, marks=() if p.name in QUICK_TO_RUN else pytest.mark.slow)
