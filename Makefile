@@ -99,10 +99,14 @@ clean:
 # --- Grading with nbgrader ------------------------------------------------------------------------------------------
 # nbgrader lives in a venv of its own, never in .venv: installed, it turns on its instructor extensions in every
 # Jupyter server of the environment. Its targets put that venv's bin first on PATH (`nbgrader db` and the kernels
-# nbgrader starts are found by name there). COURSE is an nbgrader course directory; grading/ is the template.
+# nbgrader starts are found by name there). COURSE is an nbgrader course directory (grading/ holds its config; a
+# course keeps its own elsewhere, private); NOTEBOOKS the course notebooks whose `points-N` check cells are graded,
+# one assignment per notebook (01_fk, 02_ik, ...); ASSIGNMENT, if given, the only one to release or grade.
 COURSE ?= grading
-ASSIGNMENT ?= rcm_sample
+NOTEBOOKS ?= notebooks
+ASSIGNMENT ?=
 NBGRADER := cd $(COURSE) && PATH="$(abspath $(GRADE_VENV))/bin:$$PATH" nbgrader
+EACH_ASSIGNMENT := for a in $(or $(ASSIGNMENT),$$(ls $(COURSE)/source)); do
 
 $(GRADE_VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(GRADE_VENV)/bin/python || $(PYTHON) -m venv $(GRADE_VENV)
@@ -112,15 +116,19 @@ $(GRADE_VENV)/.installed: pyproject.toml constraints.txt
 
 grade-venv: $(GRADE_VENV)/.installed
 
-# The student release of $(ASSIGNMENT) in $(COURSE)/release/ (answers and hidden tests removed, points kept).
+# The instructor's source written from $(NOTEBOOKS) into $(COURSE)/source/<notebook>/ (answers, autograder cells,
+# hidden tests), then each assignment's student release in $(COURSE)/release/ (answers and hidden tests removed).
 release: $(GRADE_VENV)/.installed
-	$(NBGRADER) generate_assignment $(ASSIGNMENT) --force
+	$(GRADE_VENV)/bin/python -m rcm_edu nbgrader-source $(COURSE) --notebooks $(NOTEBOOKS)
+	$(EACH_ASSIGNMENT) ($(NBGRADER) generate_assignment $$a --force) || exit 1; done
 
-# Grade $(COURSE)/submitted/*/$(ASSIGNMENT)/ into autograded/ and gradebook.db, then print each student's marks.
+# Grade $(COURSE)/submitted/*/<assignment>/ into autograded/ and gradebook.db, then print each student's marks
+# (an assignment nobody submitted is skipped).
 autograde: $(GRADE_VENV)/.installed
-	$(NBGRADER) autograde $(ASSIGNMENT) --force
-	$(GRADE_VENV)/bin/python grading/scores.py $(COURSE) $(ASSIGNMENT)
+	$(EACH_ASSIGNMENT) ls -d $(COURSE)/submitted/*/$$a >/dev/null 2>&1 || continue; \
+	  ($(NBGRADER) autograde $$a --force) && $(GRADE_VENV)/bin/python grading/scores.py $(COURSE) $$a || exit 1; done
 
-# The round trip from a fresh course directory: release, four sample submissions, autograde, the marks (about 40 s).
+# The round trip on notebooks 01 and 02 from a fresh course directory: the source, the release, sample submissions
+# (right, blank, the seed's formula, a borrowed answer, emptied test cells), autograde, the marks (about 3 min).
 test-grading: $(STAMP) $(GRADE_VENV)/.installed
 	RCM_EDU_GRADE_VENV=$(GRADE_VENV) $(BIN)/python -m pytest tests/test_grading.py -m slow
