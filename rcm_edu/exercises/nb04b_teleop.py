@@ -153,6 +153,17 @@ def check_dead_zone(student_dead_zone: Callable[[float, float, float], tuple[flo
     return run_cases("check_dead_zone", [(label, lambda xy=xy, w=w: case(xy, w)) for label, xy, w in cases], "1e-09")
 
 
+#: The free and limit cases' poses keep J's smallest singular value, ``d cos(theta2)``, at least this (m/rad): twice
+#: the package's damping threshold, so a damping schedule a student picks (up to twice the package's) leaves them alone.
+WELL_CONDITIONED = 0.04
+
+
+def _well_conditioned(q: np.ndarray) -> np.ndarray:
+    """``q`` with theta2 raised, if need be, until ``d cos(theta2)`` reaches :data:`WELL_CONDITIONED`."""
+    q[1] = max(q[1], -np.arccos(min(1.0, WELL_CONDITIONED / q[2])))
+    return q
+
+
 def _jog_cases(n: int, params: RCMParams, seed: int) -> list[tuple[str, str, np.ndarray, np.ndarray, int]]:
     """Seeded jog steps ``(kind, label, q, v, joint)``: ``kind`` is "free" (a well-conditioned pose, the step stays
     inside the limits), "vertical" (the needle within 0.5 deg of the vertical, or on it) or "limit" (the step would
@@ -161,7 +172,8 @@ def _jog_cases(n: int, params: RCMParams, seed: int) -> list[tuple[str, str, np.
     lim = params.limits
     out = []
     for i in range(n):  # free: 100 to 400 mm, theta2 -80 to -20 deg
-        q = np.array([rng.uniform(-2.5, 2.5), np.radians(rng.uniform(-80, -20)), rng.uniform(0.1, 0.4)])
+        q = _well_conditioned(np.array([rng.uniform(-2.5, 2.5), np.radians(rng.uniform(-80, -20)),
+                                        rng.uniform(0.1, 0.4)]))
         v = rng.normal(size=3)
         out.append(("free", f"free step {i}", q, v / np.linalg.norm(v) * rng.uniform(0.005, 0.05), -1))
     for i in range(n // 2):  # at or near the vertical needle
@@ -178,6 +190,7 @@ def _jog_cases(n: int, params: RCMParams, seed: int) -> list[tuple[str, str, np.
         q = np.array([rng.uniform(-2.5, 2.5), np.radians(rng.uniform(-70, -30)), rng.uniform(0.15, 0.35)])
         gap = 0.0 if i % 3 == 0 else rng.uniform(1e-4, 1e-3)  # on the limit, or a step from it
         q[j] = lim[j, end] - outward * gap
+        q = _well_conditioned(q)  # d at its lower limit (50 mm) tilted far would be near the vertical's singularity
         J = jacobian(q, params)
         others = [k for k in range(3) if k != j]
         rate = np.zeros(3)
@@ -195,7 +208,8 @@ def check_jog_rate(student_jog_rate: Callable[..., np.ndarray], n: int = 100) ->
 
     Graded by what the step does, so many answers pass (any damping schedule, any threshold):
 
-    - at well-conditioned poses (smallest singular value >= 20 mm/rad) the tip moves at ``v`` within 1 %;
+    - at well-conditioned poses (smallest singular value ``d cos(theta2)`` >= 40 mm/rad, :data:`WELL_CONDITIONED`)
+      the tip moves at ``v`` within 1 %;
     - at and near the vertical needle the rates stay within the motors' speeds
       (:func:`rcm_edu.control.velocity_limits`) and the tip still moves, within 20 %, with the part of ``v`` the pose
       allows (``v`` less its component along the lost direction, the yaw's);
