@@ -69,15 +69,6 @@ def first_entry_settling_time(t, y, target, band):
     return t[np.argmax(np.abs(y - target) <= band * abs(target - y[0]))] - t[0]
 
 
-def right_encode(q):
-    return np.array([np.sin(q[0]), np.cos(q[0]), q[1], q[2]])
-
-
-def raw_theta1_encode(q):
-    """theta1 fed directly, as the seed's plan would: +pi and -pi become two different labels."""
-    return np.array([q[0], 1.0, q[1], q[2]])
-
-
 def right_task_error(q, p, l1):
     return float(np.linalg.norm(tip_position(q, RCMParams(l1=l1)) - p))
 
@@ -136,7 +127,6 @@ CASES = [
     (exercises.check_settling_time, right_settling_time, first_entry_settling_time),
     (exercises.check_pd_gains, lambda m, wn, zeta: (m * wn**2, 2 * zeta * np.sqrt(m * m * wn**2)),
      lambda m, wn, zeta: (m * wn**2, 2 * zeta * wn)),  # Kd without the mass
-    (exercises.check_encode_joints, right_encode, raw_theta1_encode),
     (exercises.check_decode_joints, lambda y: np.array([np.arctan2(y[0], y[1]), y[2], y[3]]),
      lambda y: np.array([np.arctan(y[0] / y[1]), y[2], y[3]])),  # loses the half turn, like the seed's IK
     (exercises.check_task_error, right_task_error, joint_space_error),
@@ -144,8 +134,6 @@ CASES = [
     (exercises.check_click_to_world, right_click_to_world, tip_frame_click_to_world),
     (exercises.check_plan_click, right_plan, no_q_ref_plan),
     # notebook 04b: the package's teleop functions are the right answers
-    (exercises.check_damped_rate, lambda J, v, lam: jog.damped_rate(J, v, threshold=np.inf, max_damping=lam),
-     lambda J, v, lam: np.linalg.pinv(J) @ v),  # no damping
     (exercises.check_camera_velocity, jog.camera_velocity,
      lambda u, T, speed: speed * np.asarray(u, dtype=float)),  # the world's axes, not the camera's
     (exercises.check_dead_zone, jog.radial_dead_zone,
@@ -457,11 +445,6 @@ def test_pd_gains_reference_gives_the_closed_loop_its_poles():
 
 
 # -- notebook 06 --
-
-
-def test_raw_theta1_fails_at_the_seam_first():
-    result = exercises.check_encode_joints(raw_theta1_encode)
-    assert result.failures[0].startswith("theta1 = +pi and -pi (one pose): the two encodings differ by 6.28")
 
 
 def test_decoders_that_lose_the_quadrant_or_read_the_radius_fail():

@@ -24,9 +24,9 @@ from .nb01_fk import check_axis_distance, check_fk, check_is_rotation
 from .nb02_ik import check_ik, check_ik_branches, check_jacobian
 from .nb03_camera import check_intrinsics, check_linearize_depth, check_pixel_to_camera
 from .nb04_click import check_click_to_world, check_css_to_pixel, check_plan_click
-from .nb04b_teleop import check_camera_velocity, check_damped_rate, check_dead_zone, check_jog_rate
+from .nb04b_teleop import check_camera_velocity, check_dead_zone, check_jog_rate
 from .nb05_control import check_payload_controller, check_pd_gains, check_settling_time
-from .nb06_learn import check_decode_joints, check_encode_joints, check_task_error, check_workspace_sampler
+from .nb06_learn import check_decode_joints, check_task_error, check_workspace_sampler
 
 __all__ = [
     "ANSWERS",
@@ -37,10 +37,8 @@ __all__ = [
     "check_camera_velocity",
     "check_click_to_world",
     "check_css_to_pixel",
-    "check_damped_rate",
     "check_dead_zone",
     "check_decode_joints",
-    "check_encode_joints",
     "check_fk",
     "check_ik",
     "check_ik_branches",

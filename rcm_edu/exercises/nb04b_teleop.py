@@ -12,41 +12,7 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..kinematics import jacobian
 from ..params import JOINT_NAMES, CameraSpec, RCMParams
-from .core import CheckResult, q_label, random_poses, run_cases
-
-
-def check_damped_rate(student_rate: Callable[[np.ndarray, np.ndarray, float], np.ndarray], n: int = 200) -> CheckResult:
-    """Exercise 4b.1: ``student_rate(J, v, lam)`` returns the damped least-squares joint rates for tip velocity ``v``.
-
-    The oracle is the SVD form ``sum_i s_i / (s_i^2 + lam^2) (u_i . v) v_i`` (not the package's
-    solve), on poses from well conditioned to the vertical needle, with ``lam`` of 0 (off the
-    singular pose only), 0.005 and 0.02 m/rad.
-
-    >>> check_damped_rate(lambda J, v, lam: J.T @ np.linalg.solve(J @ J.T + lam**2 * np.eye(3), v))
-    PASS check_damped_rate: all 200 cases within 1e-09 relative
-    >>> check_damped_rate(lambda J, v, lam: np.linalg.pinv(J) @ v).ok   # no damping
-    False
-    """
-    params = RCMParams()
-    rng = np.random.default_rng(41)
-    poses = random_poses(n, params, seed=42)
-    poses[: n // 4, 1] = params.theta2_limits[0] + rng.uniform(0.0, 1e-3, n // 4)  # at or near the vertical
-    poses[0, 1] = params.theta2_limits[0]  # exactly singular
-
-    def case(q, v, lam):
-        J = jacobian(q, params)
-        U, S, Vt = np.linalg.svd(J)
-        want = Vt.T @ (S / (S**2 + lam**2) * (U.T @ v))
-        got = np.asarray(student_rate(J.copy(), v.copy(), lam), dtype=float)
-        err = float(np.linalg.norm(got - want)) / max(float(np.linalg.norm(want)), 1e-12)
-        return None if err < 1e-9 else f"{q_label(q)}, lam = {lam:g} m/rad: relative error {err:.3g}"
-
-    cases = []
-    for i, q in enumerate(poses):
-        v = rng.normal(size=3) * 0.02
-        lam = (0.005, 0.02)[i % 2] if i < n // 4 else (0.0, 0.005, 0.02)[i % 3]
-        cases.append((f"case {i}", lambda q=q, v=v, lam=lam: case(q, v, lam)))
-    return run_cases("check_damped_rate", cases, "1e-09 relative")
+from .core import CheckResult, random_poses, run_cases
 
 
 def check_camera_velocity(student_velocity: Callable[[np.ndarray, np.ndarray, float], np.ndarray],
@@ -321,9 +287,8 @@ def _jog_rate_answer(q, v, J, limits, dt):
 #: For each checker here, the package's answer with the exercise's signature.
 ANSWERS: dict[str, Callable] = {
     "check_jog_rate": _jog_rate_answer,
-    "check_damped_rate": lambda J, v, lam: _jog("damped_rate")(J, v, np.inf, lam),
     "check_camera_velocity": _jog("camera_velocity"),
     "check_dead_zone": _jog("radial_dead_zone"),
 }
 
-__all__ = ["check_camera_velocity", "check_damped_rate", "check_dead_zone", "check_jog_rate"]
+__all__ = ["check_camera_velocity", "check_dead_zone", "check_jog_rate"]

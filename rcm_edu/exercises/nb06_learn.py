@@ -132,41 +132,6 @@ the samples near the remote centre; a shell at d holds volume in proportion to d
     return run_cases("check_workspace_sampler", cases, f"KS distance {KS_LIMIT:.2g}, chi-square 52.4 (27 cells)")
 
 
-def check_encode_joints(student_encode: Callable[[np.ndarray], np.ndarray], n: int = 200) -> CheckResult:
-    """Exercise 6.1: ``student_encode(q)`` turns one pose ``(theta1, theta2, d)`` (rad, rad, m) into the
-    network's targets ``(sin theta1, cos theta1, theta2, d)``.
-
-    Cases: poses over the joint limits, a band around the seam theta1 = +-pi, and the seam
-    itself (theta1 = +pi and -pi are one pose and must get one encoding).
-
-    >>> check_encode_joints(lambda q: np.array([np.sin(q[0]), np.cos(q[0]), q[1], q[2]]))
-    PASS check_encode_joints: all 201 cases within 1e-12 per entry
-    >>> print(check_encode_joints(lambda q: np.array([q[0], 0.0, q[1], q[2]])).failures[0])  # theta1 itself
-    theta1 = +pi and -pi (one pose): the two encodings differ by 6.28
-    """
-    from ..learn import encode_joints
-
-    params = RCMParams()
-    poses = random_poses(n, params, seed=61)
-    poses[: n // 4, 0] = np.pi - np.random.default_rng(62).uniform(-0.05, 0.05, n // 4)  # near the seam
-    poses[: n // 4, 0] = (poses[: n // 4, 0] + np.pi) % (2 * np.pi) - np.pi
-
-    def seam():
-        q = np.array([np.pi, -1.0, 0.2])
-        a, b = (_vector(student_encode(x), 4, "the encoding") for x in (q, q * [-1, 1, 1]))
-        gap = float(np.abs(a - b).max())
-        return None if gap < 1e-12 else f"the two encodings differ by {gap:.3g}"
-
-    def case(q):
-        got = _vector(student_encode(q.copy()), 4, "the encoding")
-        err = float(np.abs(got - encode_joints(q)).max())
-        return None if err < 1e-12 else f"{q_label(q)}: largest entry error {err:.3g}"
-
-    cases = [("theta1 = +pi and -pi (one pose)", seam)]
-    cases += [(f"case {i}", lambda q=q: case(q)) for i, q in enumerate(poses)]
-    return run_cases("check_encode_joints", cases, "1e-12 per entry")
-
-
 def check_decode_joints(student_decode: Callable[[np.ndarray], np.ndarray], n: int = 200) -> CheckResult:
     """Exercise 6.2: ``student_decode(y)`` turns one network output ``(s, c, theta2, d)`` back into
     ``(theta1, theta2, d)`` (rad, rad, m), theta1 in [-pi, pi].
@@ -259,9 +224,8 @@ def _sampler_answer(n, limits, rng):
 #: For each checker here, the package's answer with the exercise's signature.
 ANSWERS: dict[str, Callable] = {
     "check_workspace_sampler": _sampler_answer,
-    "check_encode_joints": _learn("encode_joints"),
     "check_decode_joints": _learn("decode_joints"),
     "check_task_error": lambda q, p, l1: float(_learn("task_errors")(q, p, RCMParams(l1=l1))),
 }
 
-__all__ = ["check_decode_joints", "check_encode_joints", "check_task_error", "check_workspace_sampler"]
+__all__ = ["check_decode_joints", "check_task_error", "check_workspace_sampler"]
