@@ -12,7 +12,7 @@ from rcm_edu.kinematics import fk
 
 from .harness import Row, accuracy_row
 
-SEEDS = range(6)
+SEEDS = range(8)
 VIEWS = (8, 20)
 CLICKS = 300
 #: The displayed width of the 1280-px image in the click app, CSS px (one CSS px = 1280/725 image px).
@@ -25,7 +25,8 @@ def accuracy_rows(sim) -> tuple[list[Row], dict]:
         runs = [cal.estimate_camera(sim, n_views=n, seed=s) for s in SEEDS]
         results[n] = runs
         errors = [r.error for r in runs if r.ok]
-        note = f"{len(errors)} of {len(runs)} seeds calibrated; imperfections on (CameraTruth.realistic)"
+        note = (f"{len(errors)} of {len(runs)} seeds calibrated; imperfections on (CameraTruth.realistic); "
+                "views by plan_views, 21x13-corner board of 7 mm")
         out += [
             accuracy_row("calibration", f"focal length error, {n} views", [e.focal_pct for e in errors], 1.0, "%",
                          note),

@@ -115,6 +115,10 @@ class ClickApp:
     ik : callable
         The inverse kinematics clicks are planned with (:func:`rcm_edu.pipeline.plan_click`),
         default :func:`rcm_edu.ik`: a student's IK with the same signature drives the app.
+    camera_model : rcm_edu.pipeline.CameraModel, optional
+        Read clicks through this model instead of the simulator's truth, e.g.
+        ``rcm_edu.calibration.CalibratedCamera.from_result(estimate_camera(sim))``: the image of the
+        imperfect camera, a robust measured depth, and in each result the honest tip error (``true_error``).
 
     Attributes
     ----------
@@ -143,7 +147,7 @@ class ClickApp:
     """
 
     def __init__(self, sim: RCMSim | None = None, viewer=None, *, camera=None, seed: int = 0, speed: float = 1.0,
-                 live: bool = True, ik=kinematics.ik):
+                 live: bool = True, ik=kinematics.ik, camera_model=None):
         where = "ClickApp"
         instance(sim, (RCMSim, type(None)), "sim", where)
         if sim is not None and sim.closed:
@@ -159,7 +163,7 @@ class ClickApp:
         self._own_sim = sim is None
         sim = RCMSim(camera=camera, seed=seed) if sim is None else sim
         sim.set_robot_collisions(False)
-        self.session = ClickSession(sim, ik=ik, speed=speed, on_finish=self.refresh)
+        self.session = ClickSession(sim, ik=ik, camera_model=camera_model, speed=speed, on_finish=self.refresh)
         self._own_viewer = viewer is None
         if viewer is None:
             from .viz import Viewer

@@ -15,7 +15,7 @@ frame (``fk(q)``), the optical frame "cam" (x right, y down, z forward); SI unit
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import cv2
@@ -26,7 +26,7 @@ from .camera import PinholeCamera
 from .errors import InputError
 from .frame import Frame
 from .frustum import projection_matrix, view_matrix
-from .imperfect import DepthModel, DistortedCamera, mounting, rotation_about
+from .imperfect import DepthModel, DistortedCamera, mounting, robust_depth, rotation_about
 from .kinematics import fk, ik
 from .params import RCMParams
 from .sim import RCMSim
@@ -56,16 +56,18 @@ class Checkerboard:
     columns, rows : int
         Inner corners along world x and y (OpenCV's ``patternSize``); the board has one more square each way.
     square : float
-        Side of a square, m.
+        Side of a square, m. The default board (22 x 14 squares of 7 mm, 154 x 98 mm, an A5 print) fills
+        much of the image from the views :func:`plan_views` picks: the principal point is told apart from
+        a turn of the mounting only by corners far from the image centre.
     center : (float, float)
         The board's centre on the table top (world x, y), m. Clear of the default targets.
     height : float
         The height of the black squares' top faces above the table (z = 0), m.
     """
 
-    columns: int = 9
-    rows: int = 6
-    square: float = 0.012
+    columns: int = 21
+    rows: int = 13
+    square: float = 0.007
     center: tuple[float, float] = (0.0, 0.12)
     height: float = 0.0021
 
@@ -148,18 +150,20 @@ def _distortion_map(camera: DistortedCamera) -> tuple[PinholeCamera, np.ndarray,
     return canvas, (cu + left).astype(np.float32), (cv_ + top).astype(np.float32)
 
 
-def render_truth(sim, truth: CameraTruth, rng: np.random.Generator | None = None) -> Frame:
+def render_truth(sim, truth: CameraTruth, rng: np.random.Generator | None = None,
+                 supersample: int = SUPERSAMPLE) -> Frame:
     """The frame the true camera takes at the robot's pose now: distorted, blurred, noisy as ``truth`` says.
 
     Rendered from the true pose ``W_C T . C_cam T_true`` (frame C read from PyBullet's tip link) on a
     pinhole canvas wide enough for the lens, then resampled through the distortion (``cv2.remap``).
     The frame's ``camera`` and ``T_world_cam`` are the truth; its depth is exact metric z (apply
-    ``truth.depth`` with :func:`measured_frame`).
+    ``truth.depth`` with :func:`measured_frame`). ``supersample`` samples per pixel along each axis
+    (1: a quarter of the work, for the click app; calibration keeps :data:`SUPERSAMPLE`).
     """
     rng = np.random.default_rng(0) if rng is None else rng
     canvas, map_u, map_v = _distortion_map(truth.camera)
     T = sim.link_pose(sim.tip_link) @ truth.T_c_cam
-    s = SUPERSAMPLE
+    s = integer(supersample, "supersample", "render_truth", low=1)
     fine = PinholeCamera(s * canvas.width, s * canvas.height, s * canvas.fx, s * canvas.fy, s * canvas.cx + (s - 1) / 2,
                          s * canvas.cy + (s - 1) / 2, canvas.near, canvas.far)  # s x s samples per canvas pixel
     _, _, rgba, buffer, seg = pybullet.getCameraImage(
@@ -255,6 +259,52 @@ def board_views(params: RCMParams, camera: PinholeCamera, board: Checkerboard, n
                 and uv[:, 1].max() < needle_row:
             views.append(q)
     return views
+
+
+#: Candidate views :func:`plan_views` draws per view it keeps.
+CANDIDATES_PER_VIEW = 10
+#: Prior standard deviations that keep :func:`plan_views`' first information matrices invertible: 1000 px for
+#: the intrinsics, 0.1 for the distortion terms, rotations (rad) and translations (m). Far wider than any truth.
+PLAN_PRIOR_SIGMAS = np.array([1000.0] * 4 + [0.1] * 16)
+
+
+def plan_views(params: RCMParams, camera: PinholeCamera, board: Checkerboard, n_views: int,
+               rng: np.random.Generator) -> list[np.ndarray]:
+    """``n_views`` joint poses for calibration, picked to pin down the principal point (nominal model only).
+
+    To first order a shift of the principal point looks like a turn of the mounting (their correlation
+    in :func:`refine` is above 0.99 for random views); what tells them apart are corners far from the
+    image centre. This draws ``CANDIDATES_PER_VIEW * n_views`` views with :func:`board_views`, then adds,
+    one at a time, the candidate that most lowers the predicted variance of ``(cx, cy)``: the trace of
+    that block of ``(sum J_i^T J_i + prior)^-1``, with ``J_i`` the Jacobian of :func:`refine`'s
+    residuals for view ``i`` under the *nominal* model (the sim's pinhole, no distortion, ``C_cam T``
+    from ``a`` and ``b``, the board where it was put), as a real robot's planner would. A-optimal design,
+    greedy; the truth is not used.
+    """
+    candidates = board_views(params, camera, board, CANDIDATES_PER_VIEW * n_views, rng)
+    nominal = DistortedCamera.from_pinhole(camera)
+    T_world_board = _pose(np.eye(3), [*board.center, board.height])
+    local = board.object_points() - T_world_board[:3, 3]
+    x = _pack(nominal, mounting(params), T_world_board)
+    informations = []
+    for q in candidates:
+        J = _jacobian(x, nominal, [fk(q, params)], local, np.zeros((1, len(local), 2)))
+        informations.append(J.T @ J)
+    information = np.diag(PLAN_PRIOR_SIGMAS ** -2.0)
+    chosen: list[int] = []
+    for _ in range(min(n_views, len(candidates))):
+        variances = {i: _principal_variance(information + informations[i])
+                     for i in range(len(candidates)) if i not in chosen}
+        best = min(variances, key=variances.get)
+        chosen.append(best)
+        information = information + informations[best]
+    return [candidates[i] for i in chosen]
+
+
+def _principal_variance(information: np.ndarray) -> float:
+    """Predicted variance of cx plus that of cy (px^2 per unit corner variance) from refine's information."""
+    covariance = np.linalg.inv(information)
+    return float(covariance[2, 2] + covariance[3, 3])
 
 
 def find_corners(rgb: np.ndarray, board: Checkerboard, expected_uv: np.ndarray) -> np.ndarray | None:
@@ -401,7 +451,7 @@ def estimate_camera(sim, n_views: int = 20, seed: int = 0, truth: CameraTruth | 
 
     Puts ``board`` on the table, takes ``n_views`` views through the ``truth`` camera
     (default :meth:`CameraTruth.realistic` drawn by ``seed``: the imperfections on) from joint poses
-    planned with the nominal model (or ``poses``, a sequence of ``q``), finds the corners, runs
+    planned with the nominal model (:func:`plan_views`, or ``poses``, a sequence of ``q``), finds the corners, runs
     ``cv2.calibrateCamera`` and ``cv2.calibrateHandEye``, then takes the board away and puts the
     robot back. The views are drawn by ``seed`` too.
 
@@ -416,7 +466,7 @@ def estimate_camera(sim, n_views: int = 20, seed: int = 0, truth: CameraTruth | 
     truth = CameraTruth.realistic(sim, seed) if truth is None else instance(truth, CameraTruth, "truth", where)
     board = Checkerboard() if board is None else instance(board, Checkerboard, "board", where)
     rng = np.random.default_rng(seed)
-    qs = board_views(sim.params, sim.camera, board, n_views, rng) if poses is None else \
+    qs = plan_views(sim.params, sim.camera, board, n_views, rng) if poses is None else \
         [sim.params.check_q(q) for q in poses]
     saved_q = sim.q
     ids = add_board(sim, board)
@@ -487,6 +537,13 @@ def _pinhole_like(like, fx, fy, cx, cy) -> PinholeCamera:
     return PinholeCamera(like.width, like.height, float(fx), float(fy), float(cx), float(cy), like.near, like.far)
 
 
+def _pack(camera: DistortedCamera, T_c_cam, T_world_board) -> np.ndarray:
+    """:func:`refine`'s unknowns as one vector: 4 intrinsics, 4 distortion terms, ``C_cam T``, ``W_board T``."""
+    return np.concatenate([[camera.fx, camera.fy, camera.cx, camera.cy, camera.k1, camera.k2, camera.p1, camera.p2],
+                           cv2.Rodrigues(T_c_cam[:3, :3])[0].ravel(), T_c_cam[:3, 3],
+                           cv2.Rodrigues(T_world_board[:3, :3])[0].ravel(), T_world_board[:3, 3]])
+
+
 def _unpack(x, like: DistortedCamera) -> tuple[DistortedCamera, np.ndarray, np.ndarray]:
     camera = DistortedCamera(_pinhole_like(like, *x[:4]), *(float(v) for v in x[4:8]), 0.0)
     return camera, _pose(cv2.Rodrigues(x[8:11])[0], x[11:14]), _pose(cv2.Rodrigues(x[14:17])[0], x[17:20])
@@ -502,6 +559,22 @@ def _residuals(x, like, T_world_C, local, corners) -> np.ndarray:
     return np.array(out)
 
 
+#: Forward-difference steps of :func:`refine`'s Jacobian: px for the intrinsics, then the distortion terms,
+#: rotation vectors (rad) and translations (m).
+_STEPS = np.array([1e-3] * 4 + [1e-6] * 4 + [1e-7] * 12)
+
+
+def _jacobian(x, like, T_world_C, local, corners) -> np.ndarray:
+    """The Jacobian of ``_residuals(x, ...).ravel()`` by forward differences (pixels per unit of each unknown)."""
+    r = _residuals(x, like, T_world_C, local, corners).ravel()
+    J = np.empty((r.size, x.size))
+    for k in range(x.size):
+        dx = np.zeros_like(x)
+        dx[k] = _STEPS[k]
+        J[:, k] = (_residuals(x + dx, like, T_world_C, local, corners).ravel() - r) / _STEPS[k]
+    return J
+
+
 def refine(camera: DistortedCamera, T_c_cam, T_world_board, T_world_C, local, corners, iterations: int = 20):
     """Intrinsics, ``C_cam T`` and the board's pose ``W_board T`` refined together (Levenberg-Marquardt).
 
@@ -510,30 +583,125 @@ def refine(camera: DistortedCamera, T_c_cam, T_world_board, T_world_C, local, co
     the robot's poses ``W_C T`` (from the joint encoders) taken as exact. Returns the refined camera,
     ``C_cam T``, ``W_board T`` and the residuals (n, N, 2), pixels.
     """
-    x = np.concatenate([[camera.fx, camera.fy, camera.cx, camera.cy, camera.k1, camera.k2, camera.p1, camera.p2],
-                        cv2.Rodrigues(T_c_cam[:3, :3])[0].ravel(), T_c_cam[:3, 3],
-                        cv2.Rodrigues(T_world_board[:3, :3])[0].ravel(), T_world_board[:3, 3]])
-    step = np.array([1e-3] * 4 + [1e-6] * 4 + [1e-7] * 3 + [1e-7] * 3 + [1e-7] * 3 + [1e-7] * 3)
+    x = _pack(camera, T_c_cam, T_world_board)
     r = _residuals(x, camera, T_world_C, local, corners).ravel()
     damping = 1e-3
     for _ in range(iterations):
-        J = np.empty((r.size, x.size))
-        for k in range(x.size):
-            dx = np.zeros_like(x)
-            dx[k] = step[k]
-            J[:, k] = (_residuals(x + dx, camera, T_world_C, local, corners).ravel() - r) / step[k]
+        J = _jacobian(x, camera, T_world_C, local, corners)
         H, g = J.T @ J, J.T @ r
-        while True:
+        improved = False
+        while not improved and damping <= 1e6:
             delta = -np.linalg.solve(H + damping * np.diag(np.diag(H)), g)
-            r_new = _residuals(x + delta, camera, T_world_C, local, corners).ravel()
-            if r_new @ r_new < r @ r or damping > 1e6:
-                break
-            damping *= 10
-        if r_new @ r_new >= r @ r:
+            if (x + delta)[:2].min() > 0:  # a step to a focal length <= 0 is a step too far: damp it
+                r_new = _residuals(x + delta, camera, T_world_C, local, corners).ravel()
+                improved = r_new @ r_new < r @ r
+            if not improved:
+                damping *= 10
+        if not improved:
             break
         x, r, damping = x + delta, r_new, max(damping / 10, 1e-9)
     camera, T_c_cam, T_world_board = _unpack(x, camera)
     return camera, T_c_cam, T_world_board, r.reshape(len(corners), -1, 2)
+
+
+# --- clicks through a calibrated camera ------------------------------------------------------------------
+
+#: The side (pixels) of the window :meth:`CalibratedCamera.depth_at` takes the median depth of, at 1280 px wide.
+DEPTH_WINDOW = 5
+
+
+@dataclass(frozen=True, eq=False)
+class CalibratedCamera:
+    """A camera model for the click pipeline (:class:`rcm_edu.pipeline.CameraModel`): clicks on a real camera.
+
+    The frames come from the ``truth`` (the imperfect camera the simulator renders through
+    :func:`render_truth`, its depth measured by ``truth.depth``), and are read through the model: its
+    ``camera`` (intrinsics and distortion) and ``T_c_cam`` (``C_cam T``), with the robot's pose from
+    the joint encoders, ``fk(q)``. ``truth=None`` takes the simulator's own camera as the real one
+    (an ideal pinhole at ``C_cam T`` from ``a`` and ``b``, exact depth: its frames as they are).
+
+    Attributes
+    ----------
+    camera : DistortedCamera or PinholeCamera
+        The model's intrinsics (and distortion), pixels; resized to the sim's image when it differs.
+    T_c_cam : ndarray (4, 4)
+        The model's ``C_cam T``, m.
+    truth : CameraTruth or None
+        What the camera really is (None: the simulator's own camera).
+    label : str
+        The model's name in the click messages.
+    seed : int
+        The draws of the truth's pixel and depth noise (one stream per frame, the same for each).
+    """
+
+    camera: object
+    T_c_cam: np.ndarray = field(repr=False)
+    truth: CameraTruth | None = None
+    label: str = "camera model"
+    seed: int = 0
+
+    @classmethod
+    def from_result(cls, result: CalibrationResult, seed: int = 0) -> CalibratedCamera:
+        """The camera :func:`estimate_camera` calibrated, looking through the truth it was calibrated on."""
+        instance(result, CalibrationResult, "result", "CalibratedCamera.from_result")
+        if not result.ok:
+            raise CalibrationError(f"CalibratedCamera.from_result: this calibration has no C_cam T ({result.message})")
+        return cls(result.camera, result.T_c_cam, result.truth,
+                   f"calibrated camera ({len(result.q)} views, {result.reprojection_error:.2f} px RMS)", seed)
+
+    @classmethod
+    def ideal(cls, sim) -> CalibratedCamera:
+        """The simulator's own camera read through its own model: clicks exactly as without a model."""
+        return cls(sim.camera, mounting(sim.params), None, "simulator's ideal camera")
+
+    def frames_at(self, sim, q) -> tuple[Frame, Frame]:
+        """The frame clicks are read from and the truth's, with the robot at ``q`` (its joint state restored).
+
+        The first holds the truth's image (rendered one sample per pixel), body ids and measured depth
+        (a missing pixel at the far plane), with the model's camera and ``W_cam T = fk(q) C_cam T``; the
+        second the exact depth, the true camera and the true pose.
+        """
+        instance(sim, RCMSim, "sim", "CalibratedCamera.frames_at")
+        q = sim.params.check_q(q)
+        rng = np.random.default_rng(self.seed)
+        client, robot, joints = sim.client, sim.robot_id, sim.joint_indices
+        saved = [state[:2] for state in pybullet.getJointStates(robot, joints, physicsClientId=client)]
+        try:
+            sim.reset(q)
+            if self.truth is None:
+                truth = sim.render()
+            else:
+                width, height = sim.camera.width, sim.camera.height
+                true = self.truth if (self.truth.camera.width, self.truth.camera.height) == (width, height) else \
+                    replace(self.truth, camera=self.truth.camera.resized(width, height),
+                            blur_px=self.truth.blur_px * width / self.truth.camera.width)
+                truth = render_truth(sim, true, rng, supersample=1)
+        finally:
+            for j, (position, velocity) in zip(joints, saved, strict=True):
+                pybullet.resetJointState(robot, j, position, velocity, physicsClientId=client)
+        depth = truth.depth
+        if self.truth is not None and self.truth.depth is not None:
+            depth = measured_frame(truth, self.truth.depth, rng)[0].depth
+        camera = self.camera
+        if (camera.width, camera.height) != (truth.camera.width, truth.camera.height):
+            lens = camera if isinstance(camera, DistortedCamera) else DistortedCamera.from_pinhole(camera)
+            camera = lens.resized(truth.camera.width, truth.camera.height)
+        frame = Frame(truth.rgb, depth, truth.seg, camera, fk(q, sim.params) @ self.T_c_cam, q)
+        return frame, truth
+
+    def depth_at(self, frame: Frame, u, v) -> tuple[float, str]:
+        """The depth (m) of a click at ``(u, v)`` in ``frame`` and how it was chosen.
+
+        Exact depth (no depth model): the pixel's own. A measured depth: the median of the valid pixels
+        of a :data:`DEPTH_WINDOW`-pixel window (scaled to the image: at least 3) about the click
+        (:func:`~rcm_edu.imperfect.robust_depth`), which a single noisy, quantised or missing pixel cannot
+        move far. Raises :class:`~rcm_edu.errors.NoSurfaceError` when the window has no valid pixel.
+        """
+        if self.truth is None or self.truth.depth is None:
+            iu, iv = (int(i) for i in np.rint([u, v]))
+            return float(frame.depth[iv, iu]), f"the pixel's own (exact) depth at ({iu}, {iv})"
+        window = max(3, 2 * round(DEPTH_WINDOW * frame.camera.width / 1280 / 2) + 1)
+        return robust_depth(frame.depth, frame.surface, u, v, window)
 
 
 # --- the remote centre ----------------------------------------------------------------------------

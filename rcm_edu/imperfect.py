@@ -124,6 +124,28 @@ class DistortedCamera:
         """Whether ``(u, v)`` lies on the image: within half a pixel of a pixel centre."""
         return self.pinhole.contains(u, v)
 
+    def resized(self, width: int, height: int) -> DistortedCamera:
+        """The same lens on an image of ``width`` x ``height`` pixels (the same aspect): a scaled pinhole.
+
+        Focal lengths scale with the width; a pixel's edges, not its centre, scale (OpenCV's centres are
+        at integers): ``c' = (c + 1/2) s - 1/2``. The distortion acts on normalised coordinates: unchanged.
+
+        >>> cam = DistortedCamera(PinholeCamera(1280, 720, 1108.5, 1108.5, 639.5, 359.5), k1=-0.12)
+        >>> small = cam.resized(640, 360)
+        >>> small.fx, small.cx, small.cy, small.k1
+        (554.25, 319.5, 179.5, -0.12)
+        """
+        width, height = integer(width, "width", "DistortedCamera.resized", low=1), \
+            integer(height, "height", "DistortedCamera.resized", low=1)
+        s = width / self.width
+        if abs(height / self.height - s) > 1 / self.height:
+            raise InputError(f"DistortedCamera.resized: {width}x{height} has not the aspect of {self.width}x"
+                             f"{self.height}")
+        c = self.pinhole
+        pinhole = PinholeCamera(width, height, c.fx * s, c.fy * s, (c.cx + 0.5) * s - 0.5, (c.cy + 0.5) * s - 0.5,
+                                c.near, c.far)
+        return DistortedCamera(pinhole, self.k1, self.k2, self.p1, self.p2, self.k3)
+
 
 def rotation_about(axis, angle: float) -> np.ndarray:
     """The 3x3 rotation by ``angle`` (rad) about ``axis`` (any non-zero length; Rodrigues' formula).

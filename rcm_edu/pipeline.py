@@ -12,6 +12,11 @@ One click (``ARCHITECTURE.md``, "one click"), each step a function a script or a
    (:meth:`rcm_edu.RCMSim.move_joints_steps`, no IK round trip), in chunks, paced to a playback
    speed, and compares PyBullet's tip with the clicked point (:class:`ClickResult`).
 
+A :class:`ClickSession` may read clicks through a :class:`CameraModel` other than the simulator's
+truth (:class:`rcm_edu.calibration.CalibratedCamera`: the image of an imperfect camera, a measured
+depth, the calibrated intrinsics and ``C_cam T``); each result then also says how far the tip is from
+the point truly under the click, which the simulator knows and a real robot does not.
+
 :class:`rcm_edu.ClickApp` is the widget shell around a :class:`ClickSession`. This module imports
 neither ipywidgets nor meshcat, and PyBullet only through the sim it is given.
 """
@@ -170,6 +175,24 @@ class ClickWorld(Protocol):
     def scene_hit(self, start, end) -> tuple[int, np.ndarray] | None: ...
 
 
+class CameraModel(Protocol):
+    """A camera model a :class:`ClickSession` reads clicks through (:class:`rcm_edu.calibration.CalibratedCamera`).
+
+    ``frames_at(sim, q)`` returns two frames of the robot at ``q`` (the robot's state left as it was):
+    the one clicks are read from (the real camera's image and measured depth, with the model's camera
+    and ``W_cam T = fk(q) C_cam T`` as the model believes them) and the truth's (exact depth, the true
+    camera and pose), pixel for pixel the same image. ``depth_at(frame, u, v)`` is the depth (m) a click
+    at ``(u, v)`` takes from the first and a sentence saying how it was chosen (it raises
+    :class:`~rcm_edu.errors.NoSurfaceError` when there is none); ``label`` names the model in messages.
+    """
+
+    label: str
+
+    def frames_at(self, sim, q) -> tuple[Frame, Frame]: ...
+
+    def depth_at(self, frame: Frame, u, v) -> tuple[float, str]: ...
+
+
 @dataclass(frozen=True, eq=False)
 class ClickPlan:
     """A click read from a frame and planned, or the reason it is declined (then ``ok`` is False).
@@ -188,6 +211,8 @@ class ClickPlan:
         The body id the pixel sees (``frame.seg``, -1: the background); ``name`` its name.
     depth : float or None
         Metric depth at the pixel, m.
+    depth_note : str
+        How the depth was chosen when ``plan_click``'s ``depth_at`` chose it ("" for the pixel's own depth).
     p_cam, p_world : ndarray (3,) or None
         The clicked point in the optical frame and in the world, m.
     q_target : ndarray (3,) or None
@@ -207,6 +232,7 @@ class ClickPlan:
     body: int | None = None
     name: str | None = None
     depth: float | None = None
+    depth_note: str = ""
     p_cam: np.ndarray | None = None
     p_world: np.ndarray | None = None
     q_target: np.ndarray | None = None
@@ -236,12 +262,12 @@ def event_pixel(event: Mapping, width: int, height: int) -> np.ndarray:
 
 def plan_fields(plan: ClickPlan) -> dict:
     """The fields a :class:`ClickResult` takes from ``plan`` (pixel, body name, depth, points, joints)."""
-    return {"pixel": plan.pixel, "body": plan.name, "depth": plan.depth, "p_cam": plan.p_cam,
-            "p_world": plan.p_world, "q_target": plan.q_target, "q_start": plan.q_start}
+    return {"pixel": plan.pixel, "body": plan.name, "depth": plan.depth, "depth_note": plan.depth_note,
+            "p_cam": plan.p_cam, "p_world": plan.p_world, "q_target": plan.q_target, "q_start": plan.q_start}
 
 
 def plan_click(frame: Frame, u, v, q, params: RCMParams | None, world: ClickWorld, *,
-               ik: Callable = kinematics.ik) -> ClickPlan:
+               ik: Callable = kinematics.ik, depth_at: Callable | None = None) -> ClickPlan:
     """Plan a click on pixel ``(u, v)`` of ``frame`` for the robot at ``q``: a :class:`ClickPlan`.
 
     The pixel is read in ``frame`` (the frame on screen, which may have been rendered from another
@@ -256,7 +282,9 @@ def plan_click(frame: Frame, u, v, q, params: RCMParams | None, world: ClickWorl
     arguments raise :class:`~rcm_edu.errors.InputError` (a ``u`` or ``v`` that is not a finite
     real number, a bad ``q``). ``ik`` may be any function with :func:`rcm_edu.ik`'s signature:
     its :class:`~rcm_edu.errors.UnreachableError` or
-    :class:`~rcm_edu.errors.JointLimitError` declines the click.
+    :class:`~rcm_edu.errors.JointLimitError` declines the click. ``depth_at(frame, u, v)`` (a
+    :class:`CameraModel`'s) chooses the depth from a measured one and says how (``depth_note``); by
+    default the click takes its pixel's metric depth.
 
     >>> from rcm_edu import CameraSpec, RCMSim
     >>> with RCMSim(camera=CameraSpec(160, 90)) as sim:
@@ -291,11 +319,16 @@ def plan_click(frame: Frame, u, v, q, params: RCMParams | None, world: ClickWorl
     if not frame.surface[iv, iu]:
         return ClickPlan(False, f"pixel ({pixel[0]:g}, {pixel[1]:g}) sees no surface within {frame.camera.far:g} m: "
                                 "nothing there to reach", **known)
-    depth = float(frame.depth[iv, iu])
+    depth, depth_note = float(frame.depth[iv, iu]), ""
+    if depth_at is not None:
+        try:
+            depth, depth_note = depth_at(frame, pixel[0], pixel[1])
+        except NoSurfaceError as exc:
+            return ClickPlan(False, f"{at} has no measured depth: {exc}", **known)
     p_cam = frame.camera.pixel_to_camera(pixel[0], pixel[1], depth)
     p_world = camera_to_world(p_cam, frame.T_world_cam)
     timings["pixel to world"] = time.perf_counter() - t
-    known.update(depth=depth, p_cam=p_cam, p_world=p_world)
+    known.update(depth=depth, depth_note=depth_note, p_cam=p_cam, p_world=p_world)
     t = time.perf_counter()
     try:
         q_target = params.check_q(ik(p_world, params, q_ref=q), name="ik's q_target")
@@ -377,6 +410,8 @@ class ClickResult:
         What the pixel sees ("red box", "table", ...).
     depth : float or None
         Metric depth at the pixel in the frame on screen, m.
+    depth_note : str
+        How that depth was chosen (a :class:`CameraModel`'s robust depth), "" for the pixel's own.
     p_cam, p_world : ndarray (3,) or None
         The clicked point in the optical frame and in the world, m.
     q_target : ndarray (3,) or None
@@ -387,6 +422,10 @@ class ClickResult:
         The tip after the move, world, m (PyBullet's tip link).
     error : float or None
         ``|tip - p_world|``, m.
+    true_point : ndarray (3,) or None
+        With a :class:`CameraModel`: the world point truly under the clicked pixel (the truth's frame), m.
+    true_error : float or None
+        ``|tip - true_point|``, m: the honest error of the click, camera model and depth included.
     moves : tuple of rcm_edu.control.MoveResult
         The legs run (retract, re-aim, insert; a leg with nothing to do is skipped).
     timings : dict
@@ -400,6 +439,7 @@ class ClickResult:
     pixel: np.ndarray | None = None
     body: str | None = None
     depth: float | None = None
+    depth_note: str = ""
     p_cam: np.ndarray | None = None
     p_world: np.ndarray | None = None
     q_target: np.ndarray | None = None
@@ -407,6 +447,8 @@ class ClickResult:
     q: np.ndarray | None = None
     tip: np.ndarray | None = None
     error: float | None = None
+    true_point: np.ndarray | None = None
+    true_error: float | None = None
     moves: tuple = ()
     timings: dict = field(default_factory=dict)
 
@@ -425,6 +467,11 @@ class ClickSession:
         (:meth:`~rcm_edu.RCMSim.set_robot_collisions`): the approach keeps the needle out of objects.
     ik : callable
         The inverse kinematics of :func:`plan_click` (default :func:`rcm_edu.ik`).
+    camera_model : CameraModel or None
+        Read clicks through this model instead of the simulator's truth (None, the default: the
+        sim's own frames, exact). Each frame set as :attr:`frame` is then replaced by the model's
+        frame at the same pose, the click's depth is the model's ``depth_at`` and each result says
+        how far the tip is from the point truly under the click (``true_error``).
     speed : float
         Playback speed, simulated seconds per wall second (``math.inf``: as fast as possible).
     on_start, on_chunk, on_finish, on_idle, on_result : callable, optional
@@ -437,7 +484,10 @@ class ClickSession:
     Attributes
     ----------
     frame : Frame or None
-        The frame clicks are read from (the caller sets it: a render, or one from another pose).
+        The frame clicks are read from (the caller sets it: a render, or one from another pose;
+        with a ``camera_model``, the model's frame at that frame's pose ``q`` takes its place).
+    truth_frame : Frame or None
+        With a ``camera_model``: the truth's frame beside :attr:`frame` (None without one).
     results : collections.deque of ClickResult
         The last :data:`RESULTS_KEPT` results, refused ones included, oldest first.
     clicks : int
@@ -458,15 +508,21 @@ class ClickSession:
     (True, 'table', 3)
     """
 
-    def __init__(self, sim: RCMSim, *, ik: Callable = kinematics.ik, speed: float = 1.0,
-                 on_start: Callable = _no_update, on_chunk: Callable = _no_update, on_finish: Callable = _no_update,
-                 on_idle: Callable = _no_update, on_result: Callable = _no_update):
+    def __init__(self, sim: RCMSim, *, ik: Callable = kinematics.ik, camera_model: CameraModel | None = None,
+                 speed: float = 1.0, on_start: Callable = _no_update, on_chunk: Callable = _no_update,
+                 on_finish: Callable = _no_update, on_idle: Callable = _no_update, on_result: Callable = _no_update):
         if not callable(ik):
             raise InputTypeError(f"ClickSession: ik must be a function like rcm_edu.ik, got {describe(ik)}")
+        if camera_model is not None and not all(callable(getattr(camera_model, name, None))
+                                                for name in ("frames_at", "depth_at")):
+            raise InputTypeError(f"ClickSession: camera_model must be a CameraModel (frames_at, depth_at), such as "
+                                 f"rcm_edu.calibration.CalibratedCamera, or None, got {describe(camera_model)}")
         self.sim, self.ik, self.speed = sim, ik, check_speed(speed, "ClickSession")
+        self.camera_model = camera_model
         self.on_start, self.on_chunk, self.on_finish = on_start, on_chunk, on_finish
         self.on_idle, self.on_result = on_idle, on_result
-        self.frame: Frame | None = None
+        self._frame: Frame | None = None
+        self.truth_frame: Frame | None = None
         self.results: collections.deque[ClickResult] = collections.deque(maxlen=RESULTS_KEPT)
         self.clicks = 0
         self.state = "idle"
@@ -479,9 +535,22 @@ class ClickSession:
         """Whether a motion runs (a click now is refused)."""
         return self._busy
 
+    @property
+    def frame(self) -> Frame | None:
+        """The frame clicks are read from (see the class docstring)."""
+        return self._frame
+
+    @frame.setter
+    def frame(self, frame: Frame | None) -> None:
+        if frame is None or self.camera_model is None:
+            self._frame, self.truth_frame = frame, None
+        else:
+            self._frame, self.truth_frame = self.camera_model.frames_at(self.sim, frame.q)
+
     def plan(self, u, v) -> ClickPlan:
         """:func:`plan_click` of pixel ``(u, v)`` of :attr:`frame` from the robot's pose now."""
-        return plan_click(self.frame, u, v, self.sim.q, self.sim.params, self.sim, ik=self.ik)
+        depth_at = None if self.camera_model is None else self.camera_model.depth_at
+        return plan_click(self.frame, u, v, self.sim.q, self.sim.params, self.sim, ik=self.ik, depth_at=depth_at)
 
     def click(self, u, v, *, wait: bool = True, start: float | None = None):
         """Plan pixel ``(u, v)`` of :attr:`frame` and run the plan (:meth:`submit`).
@@ -543,7 +612,23 @@ class ClickSession:
         message = (f"reached {label}: the tip is {1e3 * error:.3f} mm from the clicked point ({motion})" if ok else
                    f"missed {label}: the tip stopped {1e3 * error:.3f} mm from the clicked point "
                    f"(more than {1e3 * CLICK_TOLERANCE:.1f} mm; {motion})")
-        return ClickResult(ok, message, q=self.sim.q, tip=tip, error=error, moves=moves, timings=timings, **known)
+        true_point, true_error = self._truth_under(plan.pixel, tip)
+        if self.camera_model is not None:
+            truly = ("the truth sees no surface under the click" if true_point is None else
+                     f"{1e3 * true_error:.2f} mm from the point truly under the click")
+            message += f"; {truly} (through the {self.camera_model.label}; depth: {plan.depth_note})"
+        return ClickResult(ok, message, q=self.sim.q, tip=tip, error=error, true_point=true_point,
+                           true_error=true_error, moves=moves, timings=timings, **known)
+
+    def _truth_under(self, pixel, tip) -> tuple[np.ndarray | None, float | None]:
+        """The world point the truth's frame sees at ``pixel`` and its distance to ``tip`` (None without a model)."""
+        if self.truth_frame is None:
+            return None, None
+        try:
+            point = self.truth_frame.pixel_to_world(*pixel)
+        except NoSurfaceError:
+            return None, None
+        return point, float(np.linalg.norm(tip - point))
 
     def home_steps(self):
         """A generator moving the robot to ``params.home`` (retract, re-aim, insert), like :meth:`click_steps`."""

@@ -157,9 +157,12 @@ def test_rotation_angle_of_a_known_turn():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", range(8))
 def test_estimate_camera_recovers_the_truth_with_every_imperfection_on(sim, seed):
-    """20 views, blur 0.8 px, noise 2 grey levels, k1 = -0.12, a mounting turned by 1 degree: the issue's bounds."""
+    """20 views, blur 0.8 px, noise 2 grey levels, k1 = -0.12, a mounting turned by 1 degree: the issue's bounds.
+
+    Eight seeds, each its own truth (intrinsics, distortion, mounting) and views: about 40 s each on 2 cores.
+    """
     q_before = sim.q
     result = estimate_camera(sim, n_views=20, seed=seed)
     assert result.ok, result.message

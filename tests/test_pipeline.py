@@ -300,3 +300,94 @@ def test_css_to_pixel_refuses_a_position_whose_pixel_overflows():
         rcm_edu.pipeline.css_to_pixel(1e306, 1.0, 10.0, 10.0, 640, 360)
     with pytest.raises(InputError, match="beyond floating point"):
         rcm_edu.pipeline.css_to_pixel(1.0, 1.0, 1e-310, 90.0, 640, 360)
+
+
+# --- clicks through a camera model (issue 17, deliverable 3) ------------------------------------
+
+
+def _box_clicks(session, sim):
+    """Click the centre pixel of each box in turn from the home pose; the results."""
+    results = []
+    for body, shape in zip(sim.target_ids, sim.scene.targets, strict=True):
+        if type(shape).__name__ != "Box":
+            continue
+        run_to_end(session.home_steps())
+        session.frame = sim.render()
+        results.append(session.click(*centre_pixel(session.frame, body)))
+    return results
+
+
+def test_the_ideal_camera_model_leaves_clicks_as_they_are(sim):
+    """The simulator's own camera as a CameraModel: the same points, joints and tips as without a model,
+    and the honest error is the reported one (the truth is the frame)."""
+    from rcm_edu.calibration import CalibratedCamera
+
+    plain = _box_clicks(ClickSession(sim, speed=math.inf), sim)
+    modelled = _box_clicks(ClickSession(sim, speed=math.inf, camera_model=CalibratedCamera.ideal(sim)), sim)
+    assert len(plain) == 4
+    for a, b in zip(plain, modelled, strict=True):
+        assert a.ok and b.ok and a.body == b.body
+        assert a.true_error is None and a.depth_note == ""
+        # the model's W_cam T is fk(q) C_cam T, the sim's PyBullet's link at the held pose: microns apart
+        np.testing.assert_allclose(b.p_world, a.p_world, atol=1e-5)
+        np.testing.assert_allclose(b.q_target, a.q_target, atol=1e-4)
+        np.testing.assert_allclose(b.tip, a.tip, atol=1e-5)
+        assert b.true_error == pytest.approx(b.error, abs=1e-5)
+        assert "exact" in b.depth_note and "truly under the click" in b.message
+
+
+def _true_point(sim, truth, pixel):
+    """Oracle: where the true camera's ray through ``pixel`` first meets the scene (OpenCV undistorts, exact cast)."""
+    import cv2
+    from oracles import ray_hits
+
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+    x, y = cv2.undistortPoints(np.array([[pixel]], float), truth.camera.K, truth.camera.distortion,
+                               criteria=criteria)[0, 0]
+    T = sim.link_pose(sim.tip_link) @ truth.T_c_cam
+    direction = T[:3, :3] @ np.array([x, y, 1.0])
+    t, _ = ray_hits(sim.scene, T[:3, 3], direction[None])
+    return T[:3, 3] + t[0] * direction
+
+
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_a_camera_model_reports_the_tip_error_the_truth_knows(sim, calibrated):
+    """An imperfect camera (lens, a mounting turned 1 degree, depth noise, bias, quantisation): the tip goes where
+    the model reads the click, and ``true_error`` is its distance to where the true ray meets the scene."""
+    from rcm_edu.calibration import CalibratedCamera, CameraTruth
+
+    truth = CameraTruth.realistic(sim, seed=2)
+    model = CalibratedCamera(truth.camera, truth.T_c_cam, truth, "true model") if calibrated else \
+        CalibratedCamera(sim.camera, mounting_of(sim), truth, "nominal model")
+    session = ClickSession(sim, speed=math.inf, camera_model=model)
+    errors = []
+    for body, shape in zip(sim.target_ids, sim.scene.targets, strict=True):
+        if type(shape).__name__ != "Box":
+            continue
+        run_to_end(session.home_steps())
+        session.frame = sim.render()
+        assert session.truth_frame is not None and np.array_equal(session.frame.rgb, session.truth_frame.rgb)
+        pixel = centre_pixel(session.frame, body)
+        exact = _true_point(sim, truth, pixel)
+        result = session.click(*pixel)
+        assert result.ok, result.message
+        assert result.depth_note.startswith("median of") and "valid pixels in the 3x3 window" in result.depth_note
+        np.testing.assert_allclose(result.true_point, exact, atol=3e-4)  # the truth's rendered depth, a box top
+        assert result.true_error == pytest.approx(float(np.linalg.norm(result.tip - exact)), abs=3e-4)
+        assert "truly under the click" in result.message
+        errors.append(result.true_error)
+    if calibrated:  # only the depth errors are left: bias 0.5 mm, noise 0.002 z^2, 0.5 mm steps, a 3x3 median
+        assert max(errors) < 1.5e-3
+    else:  # a 1 degree turn of the mounting, 0.25 m away, and the lens: millimetres the model cannot see
+        assert min(errors) > 2e-3
+
+
+def mounting_of(sim):
+    from rcm_edu.imperfect import mounting
+
+    return mounting(sim.params)
+
+
+def test_a_camera_model_must_be_one():
+    with RCMSim(camera=SMALL) as s, pytest.raises(TypeError, match="camera_model must be a CameraModel"):
+        ClickSession(s, camera_model=object())
