@@ -422,9 +422,9 @@ class CalibrationResult:
     reprojection_error : float
         RMS distance between the detected corners and the estimate's projections, pixels.
     error : CameraErrors or None
-        Against the truth (None when ``C_cam T`` was refused).
-    truth : CameraTruth
-        What the simulated camera really was.
+        Against the truth (None when ``C_cam T`` was refused or there is no truth).
+    truth : CameraTruth or None
+        What the simulated camera really was (None: not known, e.g. a real camera's corners).
     q : ndarray (n, 3)
         The joint poses of the views that saw the board.
     corners : ndarray (n, N, 2)
@@ -439,7 +439,7 @@ class CalibrationResult:
     T_c_cam: np.ndarray | None
     reprojection_error: float
     error: CameraErrors | None
-    truth: CameraTruth = field(repr=False)
+    truth: CameraTruth | None = field(repr=False)
     q: np.ndarray = field(repr=False)
     corners: np.ndarray = field(repr=False)
     residuals: np.ndarray = field(repr=False)
@@ -491,11 +491,21 @@ def estimate_camera(sim, n_views: int = 20, seed: int = 0, truth: CameraTruth | 
             f"({board.columns}x{board.rows} corners); at least {MIN_VIEWS} are needed: "
             "ask for more views or move the board"
         )
-    return _calibrate(sim, truth, board, np.array(found_q), np.array(found_corners))
+    return calibrate_corners(sim, found_q, found_corners, board, truth)
 
 
-def _calibrate(sim, truth, board, q, corners) -> CalibrationResult:
-    """OpenCV's intrinsics and hand-eye calibration on the views that saw the board."""
+def calibrate_corners(sim, q, corners, board: Checkerboard | None = None,
+                      truth: CameraTruth | None = None) -> CalibrationResult:
+    """Intrinsics, distortion and ``C_cam T`` from the board's corners (n, N, 2) px seen at joint poses ``q`` (n, 3).
+
+    :func:`estimate_camera`'s second half, for corners found by :func:`find_corners` or measured
+    elsewhere (a real camera's): ``cv2.calibrateCamera`` from the sim's nominal intrinsics,
+    :func:`hand_eye` on its board poses and the robot's ``fk(q)``, then :func:`refine` of all together.
+    ``truth`` (optional) gives the result's ``error``. Returns ``ok=False`` (intrinsics only) when the
+    motions between views turn about one axis.
+    """
+    board = Checkerboard() if board is None else board
+    q, corners = np.asarray(q, float), np.asarray(corners, float)
     world = board.object_points()
     T_world_board = _pose(np.eye(3), [*board.center, board.height])
     local = world - T_world_board[:3, 3]
@@ -527,7 +537,7 @@ def _calibrate(sim, truth, board, q, corners) -> CalibrationResult:
     rms = float(np.sqrt(np.mean(np.sum(residuals ** 2, axis=-1))))
     common.update(camera=camera, reprojection_error=rms, residuals=residuals)
     return CalibrationResult(
-        ok=True, T_c_cam=T_c_cam, error=camera_errors(camera, T_c_cam, truth), **common,
+        ok=True, T_c_cam=T_c_cam, error=None if truth is None else camera_errors(camera, T_c_cam, truth), **common,
         message=f"calibrated from {len(q)} views: reprojection error {rms:.2f} px RMS",
     )
 

@@ -140,6 +140,62 @@ def test_hand_eye_recovers_a_known_X_from_synthetic_AX_XB():
     np.testing.assert_allclose(estimate, X, atol=1e-6)
 
 
+def _roll_deg(T_c_cam, params) -> float:
+    """The turn (degrees) of ``C_cam T``'s optical frame about its own z axis (the needle's), from the seed's."""
+    R = mounting(params)[:3, :3].T @ T_c_cam[:3, :3]
+    return math.degrees(math.atan2(R[1, 0], R[0, 0]))
+
+
+ROLL = mounting(rotation_deg=2.0, axis=(0.0, 0.0, 1.0))  # the camera turned 2 degrees about the needle
+
+
+def test_the_seeds_a_b_model_cannot_express_a_roll():
+    """Whatever a and b, the seed's C_cam T is a pure shift: its rotation is the identity, 2 degrees off ROLL."""
+    from rcm_edu.params import RCMParams
+
+    for a, b in [(0.1, 0.02), (0.05, 0.0), (0.2, 0.03)]:
+        T = mounting(RCMParams(a=a, b=b))
+        np.testing.assert_array_equal(T[:3, :3], np.eye(3))
+        assert rotation_angle_deg(T[:3, :3].T @ ROLL[:3, :3]) == pytest.approx(2.0)
+
+
+def test_calibration_recovers_a_roll_from_the_robots_own_poses_and_noisy_corners(sim):
+    """The views the robot can reach (plan_views), the corners OpenCV's projectPoints puts through a lens and a
+    camera turned 2 degrees about the needle, plus 0.15 px noise: calibrate_corners finds the roll."""
+    from rcm_edu.calibration import calibrate_corners, plan_views
+
+    board = Checkerboard()
+    rng = np.random.default_rng(8)
+    qs = plan_views(sim.params, sim.camera, board, 20, rng)
+    T_world_board = np.eye(4)
+    T_world_board[:3, 3] = [*board.center, board.height]
+    local = board.object_points() - T_world_board[:3, 3]
+    corners = []
+    for q in qs:
+        truth = np.linalg.inv(fk(q, sim.params) @ ROLL) @ T_world_board
+        seen = cv2.projectPoints(local, cv2.Rodrigues(truth[:3, :3])[0], truth[:3, 3], LENS.K, LENS.distortion)[0]
+        corners.append(seen[:, 0] + rng.normal(0.0, 0.15, seen[:, 0].shape))
+    result = calibrate_corners(sim, qs, corners, board)
+    assert result.ok and result.error is None  # no truth given
+    assert _roll_deg(ROLL, sim.params) == pytest.approx(2.0)
+    assert _roll_deg(result.T_c_cam, sim.params) == pytest.approx(2.0, abs=0.05)
+    assert rotation_angle_deg(ROLL[:3, :3].T @ result.T_c_cam[:3, :3]) < 0.1
+    assert np.linalg.norm(result.T_c_cam[:3, 3] - ROLL[:3, 3]) < 5e-4
+    assert math.hypot(result.camera.cx - LENS.cx, result.camera.cy - LENS.cy) < 1.0
+
+
+@pytest.mark.slow
+def test_estimate_camera_recovers_a_roll_of_the_mounting_from_rendered_views(sim):
+    """The rendered images of a camera turned 2 degrees about the needle: estimate_camera finds the turn."""
+    from dataclasses import replace
+
+    truth = replace(CameraTruth.realistic(sim, seed=1), T_c_cam=ROLL)
+    result = estimate_camera(sim, n_views=20, seed=1, truth=truth)
+    assert result.ok, result.message
+    assert _roll_deg(result.T_c_cam, sim.params) == pytest.approx(2.0, abs=0.05)
+    assert result.error.rotation_deg < 0.05 and result.error.translation_mm < 0.5
+
+
 def test_motion_axis_spread_is_zero_for_turns_about_one_axis():
     rng = np.random.default_rng(5)
     base = _random_pose(rng)
