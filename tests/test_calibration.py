@@ -251,7 +251,8 @@ def test_motions_about_one_axis_are_refused_with_a_message(sim):
     from rcm_edu.calibration import board_views
 
     base = board_views(sim.params, sim.camera, board, 1, np.random.default_rng(0))[0]
-    poses = [[base[0], base[1] + t, base[2] + s] for t in (-0.06, -0.03, 0.0, 0.03, 0.06) for s in (0.0, 0.02)]
+    # pitch and insertion only; pitched up, the board stays clear of the needle at the image's bottom
+    poses = [[base[0], base[1] + t, base[2] + s] for t in (-0.05, -0.04, -0.03, -0.02, -0.01) for s in (0.0, 0.01)]
     result = estimate_camera(sim, poses=poses, board=board)
     assert not result.ok and result.T_c_cam is None and result.error is None
     assert "one axis" in result.message
@@ -391,3 +392,39 @@ def test_first_order_budget_agrees_with_monte_carlo_within_20_percent():
 def test_bad_input_raises_a_value_error_naming_the_argument(sim, call, match):
     with pytest.raises(ValueError, match=match):
         call(sim)
+
+
+# --- the checkers of notebook 07's exercises ----------------------------------------------------------------------
+
+
+def _pivot_normal_equations(n, d, p):
+    """A valid alternative to lstsq: the 4x4 normal equations of p_i = c + (d_i + delta) n_i, solved."""
+    A = np.hstack([np.tile(np.eye(3), (len(n), 1)), n.reshape(-1, 1)])
+    return np.linalg.solve(A.T @ A, A.T @ (p - d[:, None] * n).ravel())[:3]
+
+
+@pytest.mark.parametrize("answer, passes", [
+    (lambda n, d, p: pivot_calibration(n, d, p, 3e-4).centre, True),
+    (_pivot_normal_equations, True),
+    (lambda n, d, p: np.mean(p - d[:, None] * n, axis=0), False),  # the insertion offset left out
+    (lambda n, d, p: np.linalg.lstsq(np.hstack([np.tile(np.eye(3), (len(n), 1)), n.reshape(-1, 1)]),
+                                     p.ravel(), rcond=None)[0][:3], False),  # the insertions not subtracted
+    (lambda n, d, p: np.mean(p, axis=0), False),  # the tips' centroid
+])
+def test_check_pivot_accepts_least_squares_and_rejects_plausible_mistakes(answer, passes):
+    from rcm_edu.calibration import check_pivot
+
+    assert check_pivot(answer).ok is passes
+
+
+@pytest.mark.parametrize("answer, passes", [
+    (lambda J, s: math.sqrt(float(np.trace(click_covariance(J, s)[0]))), True),
+    (lambda J, s: float(np.sqrt(np.sum((np.linalg.norm(J, axis=0) * s) ** 2))), True),  # term by term
+    (lambda J, s: float(np.sum(np.linalg.norm(J, axis=0) * s)), False),  # sizes added, not variances
+    (lambda J, s: float(np.sqrt(np.trace(J @ np.diag(s) @ J.T))), False),  # sigmas not squared
+    (lambda J, s: float(np.max(np.linalg.norm(J, axis=0) * s)), False),  # the largest term alone
+])
+def test_check_tip_spread_accepts_the_rms_and_rejects_plausible_mistakes(answer, passes):
+    from rcm_edu.calibration import check_tip_spread
+
+    assert check_tip_spread(answer).ok is passes
