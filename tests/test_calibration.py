@@ -428,3 +428,40 @@ def test_check_tip_spread_accepts_the_rms_and_rejects_plausible_mistakes(answer,
     from rcm_edu.calibration import check_tip_spread
 
     assert check_tip_spread(answer).ok is passes
+
+
+# --- clicks through a calibrated camera -----------------------------------------------------------------------------
+
+
+def test_a_model_calibrated_at_1280_reads_a_640_image_as_its_truth_does(sim):
+    """The truth and the model are the same camera (calibrated at 1280x720) on a 640x360 sim: both are resized,
+    so the point the model reads at a pixel with exact depth is the point the truth's frame sees there."""
+    from dataclasses import replace
+
+    from rcm_edu import CameraSpec
+    from rcm_edu.calibration import CalibratedCamera
+
+    truth = replace(CameraTruth.realistic(sim, seed=4), depth=None)
+    model = CalibratedCamera(truth.camera, truth.T_c_cam, truth)
+    with RCMSim(camera=CameraSpec(640, 360)) as small:
+        small.reset(small.params.home)
+        frame, true = model.frames_at(small, small.params.home)
+        assert (frame.camera.width, frame.camera.height) == (true.camera.width, true.camera.height) == (640, 360)
+        assert frame.camera.fx == pytest.approx(truth.camera.fx / 2)
+        np.testing.assert_allclose(frame.T_world_cam, true.T_world_cam, atol=1e-6)
+        v, u = np.argwhere(np.isin(true.seg, small.target_ids))[::37].T
+        seen = frame.pixel_to_world(u, v)
+        np.testing.assert_allclose(seen, true.pixel_to_world(u, v), atol=1e-6)
+        # oracle: the 1280x720 lens (OpenCV) through the same point of the sensor, (u + 1/2) 2 - 1/2, cast exactly
+        from oracles import ray_hits
+
+        full = np.column_stack([(u + 0.5) * 2 - 0.5, (v + 0.5) * 2 - 0.5])
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+        xy = cv2.undistortPoints(full[:, None], truth.camera.K, truth.camera.distortion, criteria=criteria)[:, 0]
+        T = small.link_pose(small.tip_link) @ truth.T_c_cam
+        rays = np.column_stack([xy, np.ones(len(xy))]) @ T[:3, :3].T
+        t, _ = ray_hits(small.scene, T[:3, 3], rays)
+        miss = np.linalg.norm(seen - (T[:3, 3] + t[:, None] * rays), axis=1)
+        assert len(miss) > 50 and np.median(miss) < 3e-4 and np.mean(miss < 2e-3) > 0.9  # rendered depth; edges
+        z, how = model.depth_at(frame, float(u[0]), float(v[0]))
+        assert z == frame.depth[v[0], u[0]] and "exact" in how
