@@ -316,7 +316,8 @@ def plan_click(frame: Frame, u, v, q, params: RCMParams | None, world: ClickWorl
     if body == world.robot_id:
         return ClickPlan(False, f"{at} is on the robot itself (its needle): click a target or the table", **known)
     t = time.perf_counter()
-    if not frame.surface[iv, iu]:
+    # a measured depth may be missing on a body's pixel (a depth edge): depth_at looks around it
+    if not (frame.surface[iv, iu] or (depth_at is not None and body >= 0)):
         return ClickPlan(False, f"pixel ({pixel[0]:g}, {pixel[1]:g}) sees no surface within {frame.camera.far:g} m: "
                                 "nothing there to reach", **known)
     depth, depth_note = float(frame.depth[iv, iu]), ""

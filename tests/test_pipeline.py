@@ -391,3 +391,21 @@ def mounting_of(sim):
 def test_a_camera_model_must_be_one():
     with RCMSim(camera=SMALL) as s, pytest.raises(TypeError, match="camera_model must be a CameraModel"):
         ClickSession(s, camera_model=object())
+
+
+def test_a_click_on_a_missing_depth_takes_the_median_around_it(sim):
+    """The depth sensor reports nothing at a target's edge: the click takes the valid pixels around it and says
+    so; the depth is the target's or the table's there, not the far plane."""
+    from rcm_edu.calibration import CalibratedCamera, CameraTruth
+
+    truth = CameraTruth.realistic(sim, seed=2)
+    session = ClickSession(sim, speed=math.inf, camera_model=CalibratedCamera(truth.camera, truth.T_c_cam, truth))
+    session.frame = sim.render()
+    frame, true = session.frame, session.truth_frame
+    missing = np.argwhere(~frame.surface & np.isin(frame.seg, sim.target_ids))
+    assert len(missing) > 10
+    for iv, iu in missing[::max(1, len(missing) // 5)]:
+        plan = session.plan(float(iu), float(iv))
+        assert plan.depth_note.startswith("median of") and "3x3 window" in plan.depth_note, plan.message
+        window = true.depth[iv - 1:iv + 2, iu - 1:iu + 2]
+        assert window.min() - 0.003 < plan.depth < window.max() + 0.003  # m: noise, bias and steps of the sensor
