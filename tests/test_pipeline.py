@@ -409,3 +409,20 @@ def test_a_click_on_a_missing_depth_takes_the_median_around_it(sim):
         assert plan.depth_note.startswith("median of") and "3x3 window" in plan.depth_note, plan.message
         window = true.depth[iv - 1:iv + 2, iu - 1:iu + 2]
         assert window.min() - 0.003 < plan.depth < window.max() + 0.003  # m: noise, bias and steps of the sensor
+
+
+def test_the_click_app_passes_its_camera_model_to_the_session():
+    """ClickApp(camera_model=...): the frame on screen is the model's, and a click reports the honest error."""
+    from rcm_edu import ClickApp
+    from rcm_edu.calibration import CalibratedCamera, CameraTruth
+
+    with RCMSim(camera=SMALL) as s:
+        truth = CameraTruth.realistic(s, seed=2)
+        app = ClickApp(s, viewer=False, speed=math.inf, live=False,
+                       camera_model=CalibratedCamera(truth.camera, truth.T_c_cam, truth, "true model"))
+        try:
+            assert app.session.truth_frame is not None and app.frame.camera is truth.camera
+            result = app.click(*centre_pixel(app.frame, s.target_ids[0]))
+            assert result.ok and result.true_error is not None and "through the true model" in result.message
+        finally:
+            app.close()
