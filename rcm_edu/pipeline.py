@@ -514,12 +514,8 @@ class ClickSession:
                  on_finish: Callable = _no_update, on_idle: Callable = _no_update, on_result: Callable = _no_update):
         if not callable(ik):
             raise InputTypeError(f"ClickSession: ik must be a function like rcm_edu.ik, got {describe(ik)}")
-        if camera_model is not None and not all(callable(getattr(camera_model, name, None))
-                                                for name in ("frames_at", "depth_at")):
-            raise InputTypeError(f"ClickSession: camera_model must be a CameraModel (frames_at, depth_at), such as "
-                                 f"rcm_edu.calibration.CalibratedCamera, or None, got {describe(camera_model)}")
         self.sim, self.ik, self.speed = sim, ik, check_speed(speed, "ClickSession")
-        self.camera_model = camera_model
+        self.camera_model = check_camera_model(camera_model, "ClickSession")
         self.on_start, self.on_chunk, self.on_finish = on_start, on_chunk, on_finish
         self.on_idle, self.on_result = on_idle, on_result
         self._frame: Frame | None = None
@@ -613,23 +609,13 @@ class ClickSession:
         message = (f"reached {label}: the tip is {1e3 * error:.3f} mm from the clicked point ({motion})" if ok else
                    f"missed {label}: the tip stopped {1e3 * error:.3f} mm from the clicked point "
                    f"(more than {1e3 * CLICK_TOLERANCE:.1f} mm; {motion})")
-        true_point, true_error = self._truth_under(plan.pixel, tip)
+        true_point, true_error = truth_under(self.truth_frame, plan.pixel, tip)
         if self.camera_model is not None:
             truly = ("the truth sees no surface under the click" if true_point is None else
                      f"{1e3 * true_error:.2f} mm from the point truly under the click")
             message += f"; {truly} (through the {self.camera_model.label}; depth: {plan.depth_note})"
         return ClickResult(ok, message, q=self.sim.q, tip=tip, error=error, true_point=true_point,
                            true_error=true_error, moves=moves, timings=timings, **known)
-
-    def _truth_under(self, pixel, tip) -> tuple[np.ndarray | None, float | None]:
-        """The world point the truth's frame sees at ``pixel`` and its distance to ``tip`` (None without a model)."""
-        if self.truth_frame is None:
-            return None, None
-        try:
-            point = self.truth_frame.pixel_to_world(*pixel)
-        except NoSurfaceError:
-            return None, None
-        return point, float(np.linalg.norm(tip - point))
 
     def home_steps(self):
         """A generator moving the robot to ``params.home`` (retract, re-aim, insert), like :meth:`click_steps`."""
@@ -766,6 +752,26 @@ class ClickSession:
             return ClickResult(False, message, q=self.sim.q, tip=self.sim.tip_position())
         except ClosedError:
             return ClickResult(False, message)
+
+
+def truth_under(truth_frame: Frame | None, pixel, tip) -> tuple[np.ndarray | None, float | None]:
+    """The world point ``truth_frame`` sees at ``pixel`` and its distance to ``tip`` (m); Nones without a truth or
+    a surface there."""
+    if truth_frame is None:
+        return None, None
+    try:
+        point = truth_frame.pixel_to_world(*pixel)
+    except NoSurfaceError:
+        return None, None
+    return point, float(np.linalg.norm(tip - point))
+
+
+def check_camera_model(model, where: str):
+    """``model`` when it is a :class:`CameraModel` (``frames_at``, ``depth_at``) or None; else InputTypeError."""
+    if model is not None and not all(callable(getattr(model, name, None)) for name in ("frames_at", "depth_at")):
+        raise InputTypeError(f"{where}: camera_model must be a CameraModel (frames_at, depth_at), such as "
+                             f"rcm_edu.calibration.CalibratedCamera, or None, got {describe(model)}")
+    return model
 
 
 def _advance(steps) -> tuple[bool, object]:
