@@ -38,15 +38,28 @@ click again once it stopped): the motion in progress is never replaced half-way.
 click handler starts the motion as an asyncio task on the kernel's event loop, stepping physics in
 chunks and yielding between them, so the page stays live; :meth:`ClickApp.click` runs the same
 pipeline and returns when the move has ended.
+
+**The frame a click reads** is :attr:`ClickApp.frame`, the full-resolution frame on screen: the camera's
+at the robot's pose when it last came to rest (or, after look from home, the home pose's). A full
+1280x720 TinyRenderer frame takes 0.2 to 0.4 s and holds the GIL, so where the page asks for one (the
+end of a motion started in the page, the buttons and menus) it is rendered off the event loop, in a
+:class:`~rcm_edu.render_worker.RenderWorker` process mirroring the sim's world and joints, and shown when it
+arrives; meanwhile the page stays live, the image shows the last live preview, the status says the frame
+is being rendered, and a click is **refused** (the preview is not a frame clicks are read from: click again
+once the frame is shown). A frame that arrives after the robot has moved again is dropped and asked for
+anew. The live previews of the page's motions come from the worker too, once it has booted (it starts with
+the first motion or control used in the page). Where no worker can start, frames render on the loop as
+before and the status panel says so. The methods a script calls (:meth:`ClickApp.click`,
+:meth:`~ClickApp.refresh`, ...) render in the kernel and return once the frame is on screen.
 """
 
 from __future__ import annotations
 
+import asyncio
 import html
 import math
 import time
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 import ipywidgets as widgets
 import numpy as np
@@ -67,13 +80,11 @@ from .pipeline import (
     plan_fields,
 )
 from .query import RESOLUTIONS
+from .render_worker import RenderWorker, WorkerError
 from .sim import RCMSim
 from .validation import check_image_size, describe, flag, instance, integer
 
-if TYPE_CHECKING:
-    import asyncio
-
-__all__ = ["AIM_HINT", "LIVE_PERIOD", "SPEEDS", "VIEWS", "ClickApp", "ClickView", "status_html"]
+__all__ = ["AIM_HINT", "LIVE_PERIOD", "PENDING_MESSAGE", "SPEEDS", "VIEWS", "ClickApp", "ClickView", "status_html"]
 
 #: While the needle moves the camera image is a live preview of this size (px, width; the height keeps the
 #: camera's aspect ratio), rendered after a physics chunk once :data:`LIVE_PERIOD` s of wall time have passed
@@ -85,6 +96,13 @@ LIVE_PERIOD = 0.02
 #: The playback speeds offered: simulated seconds per wall second (inf: as fast as the machine goes).
 SPEEDS = {"0.25×": 0.25, "0.5×": 0.5, "1× (real time)": 1.0, "fastest": math.inf}
 VIEWS = ("RGB", "depth", "segmentation")
+#: How long the app waits for a frame from its render worker before it stops the worker and renders in the
+#: kernel, s (a 1280x720 frame takes 0.2 to 0.6 s on a busy 2-core machine): a worker that hangs never leaves the
+#: page without a frame, or its clicks refused, for longer.
+WORKER_TIMEOUT = 30.0
+#: The refusal of a click while the full-resolution frame is being rendered (the image shows the live preview).
+PENDING_MESSAGE = ("click refused: the camera's full-resolution frame is still being rendered (the image shows the "
+                   "last live preview, which clicks are not read from); click again once it is shown")
 #: The note beside the image: the camera rides on the needle, so after a move it sees what the needle reached.
 AIM_HINT = ("The camera rides on the needle: after a move it sees only what the needle reached. To aim at another "
             "target, press <b>look from home</b> (the view from the home pose; the needle stays where it is and the "
@@ -115,10 +133,15 @@ class ClickApp:
     ik : callable
         The inverse kinematics clicks are planned with (:func:`rcm_edu.pipeline.plan_click`),
         default :func:`rcm_edu.ik`: a student's IK with the same signature drives the app.
+    worker : bool
+        Render the full frames the page asks for in a :class:`~rcm_edu.render_worker.RenderWorker` process, off
+        the event loop (:class:`CameraFrames`; started with the first motion or control used in a kernel). False,
+        or where none can start: on the loop.
     camera_model : rcm_edu.pipeline.CameraModel, optional
         Read clicks through this model instead of the simulator's truth, e.g.
         ``rcm_edu.calibration.CalibratedCamera.from_result(estimate_camera(sim))``: the image of the
         imperfect camera, a robust measured depth, and in each result the honest tip error (``true_error``).
+        Its frames are rendered on the loop (no worker: the worker renders the sim's own camera).
 
     Attributes
     ----------
@@ -136,6 +159,8 @@ class ClickApp:
         The last :data:`RESULTS_KEPT` clicks and home moves, refused ones included, oldest first.
     clicks : int
         How many clicks and home moves so far, refused ones included.
+    frames : CameraFrames
+        Where full frames come from: its ``pending`` frame, ``worker`` and ``note`` (why frames render on the loop).
 
     Examples
     --------
@@ -147,7 +172,7 @@ class ClickApp:
     """
 
     def __init__(self, sim: RCMSim | None = None, viewer=None, *, camera=None, seed: int = 0, speed: float = 1.0,
-                 live: bool = True, ik=kinematics.ik, camera_model=None):
+                 live: bool = True, ik=kinematics.ik, worker: bool = True, camera_model=None):
         where = "ClickApp"
         instance(sim, (RCMSim, type(None)), "sim", where)
         if sim is not None and sim.closed:
@@ -157,13 +182,15 @@ class ClickApp:
         self.seed = integer(seed, "seed", where)
         speed = check_speed(speed, where)
         self.live = flag(live, "live", where)
+        use_worker = flag(worker, "worker", where)
         if not callable(ik):
             raise InputTypeError(f"{where}: ik must be a function like rcm_edu.ik, got {describe(ik)}")
         self._closed = False
         self._own_sim = sim is None
         sim = RCMSim(camera=camera, seed=seed) if sim is None else sim
         sim.set_robot_collisions(False)
-        self.session = ClickSession(sim, ik=ik, camera_model=camera_model, speed=speed, on_finish=self.refresh)
+        self.frames = CameraFrames(self, use_worker and camera_model is None)  # a worker renders the sim's camera
+        self.session = ClickSession(sim, ik=ik, camera_model=camera_model, speed=speed, on_finish=self.frames.at_rest)
         self._own_viewer = viewer is None
         if viewer is None:
             from .viz import Viewer
@@ -187,7 +214,7 @@ class ClickApp:
 
     @property
     def frame(self) -> Frame | None:
-        """The frame on screen: clicks are read from it."""
+        """The full-resolution frame on screen: clicks are read from it (while one is pending, the last one shown)."""
         return self.session.frame
 
     @property
@@ -205,12 +232,12 @@ class ClickApp:
         This is the live view: it ends a :meth:`look_from_home`.
         """
         self._check_open("refresh")
-        self.view.show(self.sim.render(), home_view=False)
+        self.frames.show(home_view=False, wait=True)
         if self.viewer is not None:
             self.viewer.show(self.frame.q)
         return self.frame
 
-    def look_from_home(self) -> ClickResult:
+    def look_from_home(self, wait: bool = True) -> ClickResult:
         """Show the frame the camera would see from ``params.home``, the needle staying where it rests.
 
         The robot is put at home for one render and back at once, its joint positions and velocities
@@ -218,14 +245,15 @@ class ClickApp:
         :attr:`frame`: the next click is read from it (its depth, intrinsics and camera pose) and the
         needle goes from where it is to the clicked point. :meth:`refresh` (or any motion) returns to
         the live view. Returns a :class:`~rcm_edu.pipeline.ClickResult` saying what the image shows;
-        ``ok=False`` (and nothing changes) while the needle moves.
+        ``ok=False`` (and nothing changes) while the needle moves. ``wait=False`` (the page's toggle): the frame
+        is rendered off the event loop and shown once rendered (:meth:`CameraFrames.show`).
         """
         self._check_open("look_from_home")
         refused = self._refusal_while_moving("look from home")
         if refused is not None:
             self.view.set_home_view(False)
             return refused
-        self.view.show(render_from(self.sim, self.sim.params.home), home_view=True)
+        self.frames.show(home_view=True, wait=wait)
         return self._done("the image shows the view from the home pose (the needle has not moved): click any "
                           "target in it")
 
@@ -271,11 +299,11 @@ class ClickApp:
         self._check_open("home")
         return self.session.home(wait=True)
 
-    def new_targets(self, seed: int | None = None) -> ClickResult:
+    def new_targets(self, seed: int | None = None, wait: bool = True) -> ClickResult:
         """Rebuild the world with the scene of ``seed`` (default: the next seed), the robot where it is.
 
         Returns a :class:`~rcm_edu.pipeline.ClickResult` naming the new targets; ``ok=False`` (and nothing
-        changes) while the needle moves."""
+        changes) while the needle moves. ``wait=False``: as in :meth:`look_from_home`."""
         self._check_open("new_targets")
         if seed is not None:
             seed = integer(seed, "seed", "ClickApp.new_targets")
@@ -287,20 +315,17 @@ class ClickApp:
         if self._own_sim:
             old.close()
         self._own_sim = True
-        self.view.marker = None
-        if self.viewer is not None:
-            self.viewer.set_targets(self.sim.scene.targets)
-            self.viewer.clear_mark()
-            self.viewer.clear_trail()
-        self.refresh()
+        self.view.new_scene()
+        self.frames.show(home_view=False, wait=wait)
         names = ", ".join(t.name for t in self.sim.scene.targets)
         return self._done(f"new targets (scene seed {self.seed}): {names}")
 
-    def set_resolution(self, width: int, height: int) -> ClickResult:
+    def set_resolution(self, width: int, height: int, wait: bool = True) -> ClickResult:
         """Render at ``width`` x ``height`` pixels from now on (same field of view); shows a new frame.
 
         The size is checked (:func:`rcm_edu.validation.check_image_size`) before anything is rendered.
         Returns a :class:`~rcm_edu.pipeline.ClickResult`; ``ok=False`` (and nothing changes) while the needle moves.
+        ``wait=False``: as in :meth:`look_from_home`.
         """
         self._check_open("set_resolution")
         check_image_size(width, height, "ClickApp.set_resolution")
@@ -309,7 +334,7 @@ class ClickApp:
             return refused
         cam = self.sim.camera
         self.sim.camera = PinholeCamera.from_spec(CameraSpec(width, height, cam.fov_x_deg, cam.near, cam.far))
-        self.refresh()
+        self.frames.show(home_view=False, wait=wait)
         return self._done(f"camera at {width}x{height} px, f = {self.sim.camera.fx:.1f} px")
 
     def add_panel(self, panel) -> None:
@@ -327,7 +352,7 @@ class ClickApp:
 
     def close(self) -> None:
         """Stop a motion in progress, close the widgets, an attached teleop and what the app made itself
-        (its sim, its viewer).
+        (its sim, its viewer, its render worker: the process exits).
 
         The motion stops at once (:meth:`ClickSession.stop <rcm_edu.pipeline.ClickSession.stop>`), before
         the sim goes, so the cancelled task has nothing left to do with PyBullet. Idempotent; afterwards
@@ -337,6 +362,7 @@ class ClickApp:
             return
         self._closed = True
         self.session.stop()
+        self.frames.close()
         for panel in self._panels:
             panel.close()
         self._panels = []
@@ -355,6 +381,8 @@ class ClickApp:
     # -- private ------------------------------------------------------------------------------
 
     def _click(self, u, v, start: float, wait: bool):
+        if self.frames.pending is not None:  # the image shows a preview: no frame to read the click from yet
+            return self.session.record(self.session.refused(PENDING_MESSAGE))
         try:
             return self.session.click(u, v, wait=wait, start=start)
         except InputError as exc:  # in the UI a malformed click is refused like any other, the robot where it is
@@ -380,6 +408,126 @@ class ClickApp:
             raise ClosedError(message)
 
 
+class CameraFrames:
+    """Where a :class:`ClickApp`'s full-resolution frames come from: rendered in the kernel, or, for the page, in a
+    :class:`~rcm_edu.render_worker.RenderWorker` off the event loop and shown once they arrive (the module
+    docstring says what the page shows meanwhile).
+
+    Attributes: ``note`` (why full frames render on the loop: the worker could not start or stopped; None
+    otherwise), ``worker`` (the worker, once started), ``serving`` (it has booted and answered: live previews
+    come from it too), ``pending`` (below).
+    """
+
+    def __init__(self, app: ClickApp, use_worker: bool):
+        self.app, self.note, self.serving = app, None, False
+        self._wanted, self.worker = use_worker, None  # the worker: started where the page first needs it
+        self._pending: asyncio.Task | None = None  # showing the frame the page waits for
+
+    @property
+    def pending(self) -> asyncio.Task | None:
+        """The task that shows the frame the page waits for, rendered off the event loop (None when none is
+        pending). Await it for the :class:`Frame` shown; a newer frame or a motion cancels it."""
+        return self._pending if self._pending is not None and not self._pending.done() else None
+
+    def show(self, home_view: bool, wait: bool) -> None:
+        """Show the camera's frame now (``home_view``: the one from the home pose): rendered here when ``wait``, or
+        where no event loop runs or no worker serves; otherwise asked of the worker and shown once rendered
+        (:attr:`pending`). Either way it supersedes a frame still pending."""
+        superseded = self.supersede()
+        worker = None if wait else self.page_worker()
+        if worker is None:
+            self.app.view.show(_render_here(self.app.sim, home_view), home_view)
+            if superseded:
+                self.app.view.show_status()  # no longer "being rendered"
+            return
+        self._pending = asyncio.ensure_future(self._show_rendered(worker, home_view))
+        self.app.view.show_status()  # the image row says the frame is being rendered
+
+    async def _show_rendered(self, worker: RenderWorker, home_view: bool) -> Frame | None:
+        """Ask ``worker`` for the frame and show it: again if the robot has moved meanwhile (the frame shown is
+        the one at the robot's pose), here if the worker has stopped; the picture encoded off the loop too."""
+        sim, view = self.app.sim, self.app.view
+        try:
+            while True:
+                try:
+                    frame = await asyncio.wait_for(
+                        asyncio.wrap_future(worker.render(sim, sim.params.home if home_view else None)), WORKER_TIMEOUT)
+                except (TimeoutError, WorkerError) as exc:
+                    self._failed(exc if isinstance(exc, WorkerError) else WorkerError(
+                        f"the render worker (process {worker.pid}) did not answer within {WORKER_TIMEOUT:g} s"))
+                    frame = _render_here(sim, home_view)
+                    break
+                if home_view or np.array_equal(frame.q, sim.q):
+                    break
+            mode = view.mode.value
+            picture = await asyncio.to_thread(view.picture, frame)
+        except (InputError, ClosedError) as exc:  # e.g. the sim closed by its owner meanwhile: say so, no traceback
+            self._pending = None
+            view.set_message(f"the camera's frame could not be shown: {exc}")
+            return None
+        self._pending = None
+        view.show(frame, home_view, picture if view.mode.value == mode else None)  # re-encoded if the mode changed
+        view.show_status()  # no longer "being rendered"
+        return frame
+
+    def page_worker(self) -> RenderWorker | None:
+        """The worker for the page's frames, started if need be; None where no event loop runs, with
+        ``worker=False``, or once it could not start or has stopped (:attr:`note` says why)."""
+        if not self._wanted or _running_loop() is None:
+            return None
+        if self.worker is None:
+            try:
+                self.worker = RenderWorker()
+            except WorkerError as exc:
+                self._failed(exc)
+                return None
+            # A tiny first frame: the worker boots and builds its world meanwhile; previews render here until then.
+            warm = self.worker.render(self.app.sim, camera=PinholeCamera.from_spec(CameraSpec(16, 9)))
+            warm.add_done_callback(lambda done: setattr(self, "serving", not done.cancelled() and
+                                                        done.exception() is None))
+        return self.worker
+
+    def _failed(self, exc: WorkerError) -> None:
+        """From now on full frames render on the loop; the status panel says why."""
+        self._wanted = self.serving = False
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
+        self.note = f"full frames render on the kernel's event loop (the page freezes while one renders): {exc}"
+        self.app.view.show_status()
+
+    def supersede(self) -> bool:
+        """Cancel the frame pending, if any (a newer frame or a motion replaces it); whether one was."""
+        task, self._pending = self._pending, None
+        if task is None or task.done():
+            return False
+        if not task.get_loop().is_closed():
+            task.cancel()
+        return True
+
+    def at_rest(self) -> None:
+        """A motion has ended (the session's ``on_finish``): the 3-D view and the camera's frame at rest, the one
+        the next click reads; off the loop when the motion ran as a task on it (the page's), else here."""
+        app, task = self.app, self.app.session.task
+        self.show(home_view=False, wait=task is None or task is not _current_task())  # first: it renders meanwhile
+        if app.viewer is not None:
+            app.viewer.show(app.sim.q)
+
+    def motion_starts(self) -> None:
+        """A motion begins: a frame still pending would show a pose the needle is leaving (cancelled); where an
+        event loop runs (a kernel), the worker is started now if need be, so that it boots while the needle moves
+        (a page that is never clicked costs no process)."""
+        self.supersede()
+        self.page_worker()
+
+    def close(self) -> None:
+        """Cancel a frame pending and stop the worker (its process exits)."""
+        self.supersede()
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
+
+
 class ClickView:
     """What a :class:`ClickApp` shows: its widgets, wired to the app's methods and laid out in :attr:`widget`,
     the frame on screen and the status panel, kept up to date by the app's session (the ``on_*`` callbacks
@@ -399,6 +547,8 @@ class ClickView:
         self.home_view, self.marker = False, None
         self._last: ClickResult | None = None  # the result the status shows
         self._next_live = -math.inf  # the runner's clock before which no live preview starts
+        self._motion = 0  # counts the motions: a preview from the worker is shown only during its own
+        self._preview_asked = False  # a preview is being rendered by the worker (one at a time)
         # No margin: a 100 % wide image with ipywidgets' 2 px margins overflows its pane, which the browser then
         # scrolls by 2 px when the image is clicked or brought into view (and the "view" label loses its "v").
         self.image = widgets.Image(format="jpeg", layout=widgets.Layout(width="100%", height="auto", margin="0"))
@@ -418,14 +568,14 @@ class ClickView:
         self.home_button = widgets.Button(description="home", icon="home", tooltip="move the needle to its home pose")
         self.home_button.on_click(lambda _: app.session.home(wait=False))
         self.targets_button = widgets.Button(description="new targets", tooltip="a new scene (the next seed)")
-        self.targets_button.on_click(lambda _: app.new_targets())
+        self.targets_button.on_click(lambda _: app.new_targets(wait=False))
         self.speed_menu = widgets.Dropdown(options=_offered(SPEEDS, app.speed, f"{app.speed:g}×"),
                                            value=app.speed, description="speed")
         self.speed_menu.observe(lambda change: setattr(app, "speed", change["new"]), names="value")
         size = (app.sim.camera.width, app.sim.camera.height)
         self.resolution_menu = widgets.Dropdown(options=_offered(RESOLUTIONS, size, f"{size[0]}×{size[1]}"),
                                                 value=size, description="camera")
-        self.resolution_menu.observe(lambda change: app.set_resolution(*change["new"]), names="value")
+        self.resolution_menu.observe(lambda change: app.set_resolution(*change["new"], wait=False), names="value")
         self.status = widgets.HTML()
         self.status.add_class("rcm-status")
         left = widgets.VBox([view_row, self.image, hint], layout=widgets.Layout(width="58%", overflow="hidden"))
@@ -446,6 +596,14 @@ class ClickView:
                        self.home_button, self.targets_button, self.speed_menu, self.resolution_menu, self.status,
                        title, controls, left, *panes[1:], self.widget.children[1], self.widget]
 
+    def new_scene(self) -> None:
+        """The app's sim has new targets: no clicked point marked; the 3-D view shows them, without the old trail."""
+        self.marker = None
+        if self.app.viewer is not None:
+            self.app.viewer.set_targets(self.session.sim.scene.targets)
+            self.app.viewer.clear_mark()
+            self.app.viewer.clear_trail()
+
     def enable(self, enabled: bool) -> None:
         """Enable the controls that would change the world (off while the needle moves)."""
         for control in (self.home_button, self.targets_button, self.resolution_menu, self.home_view_toggle):
@@ -459,16 +617,24 @@ class ClickView:
             self.home_view_toggle.value = on
             self.home_view_toggle.observe(self._on_toggle, names="value")
 
-    def show(self, frame: Frame, home_view: bool) -> None:
-        """Put ``frame`` on screen: it becomes the session's frame, the one clicks are read from."""
+    def show(self, frame: Frame, home_view: bool, picture: bytes | None = None) -> None:
+        """Put ``frame`` on screen (``picture``: its JPEG in the chosen mode, if made already): it becomes the
+        session's frame, the one clicks are read from."""
         self.session.frame = frame
         self.set_home_view(home_view)
-        self.show_picture()
+        if picture is None:
+            self.show_picture()
+        else:
+            self.image.value = picture
+
+    def picture(self, frame: Frame) -> bytes:
+        """``frame`` as a JPEG in the chosen mode, :attr:`marker` (the clicked point) marked."""
+        return jpeg(_picture(frame, self.mode.value, self.session.sim, self.marker))
 
     def show_picture(self) -> None:
-        """Show the frame on screen in the chosen mode, :attr:`marker` (the clicked point) marked."""
-        if self.session.frame is not None:
-            self.image.value = jpeg(_picture(self.session.frame, self.mode.value, self.session.sim, self.marker))
+        """Show the frame on screen in the chosen mode (not while a new one is pending: the preview stays)."""
+        if self.session.frame is not None and self.app.frames.pending is None:
+            self.image.value = self.picture(self.session.frame)
 
     def set_message(self, message: str) -> None:
         """Show ``message`` in the status, the other fields as they are."""
@@ -481,7 +647,8 @@ class ClickView:
         offline = viewer.offline if viewer is not None else None
         self.status.value = status_html(self._last or ClickResult(True, "click a target in the camera image"),
                                         session.state if session.busy else None, self.home_view, session.clicks,
-                                        session.frame, offline)
+                                        session.frame, offline, pending=self.app.frames.pending is not None,
+                                        render_note=self.app.frames.note)
         if offline and not self._view_off_shown:  # the 3-D view's server found dead: its note instead, once
             self._view_off_shown = True
             self.view3d.outputs = ()
@@ -491,9 +658,9 @@ class ClickView:
 
     def _on_toggle(self, change) -> None:
         if change["new"]:
-            self.app.look_from_home()
+            self.app.look_from_home(wait=False)
         else:
-            self.app.refresh()
+            self.app.frames.show(home_view=False, wait=False)
             self.set_message("the image shows the camera's view now")
 
     def on_start(self, plan: ClickPlan | None) -> None:
@@ -505,29 +672,59 @@ class ClickView:
         known = {"q_start": self.session.sim.q} if plan is None else plan_fields(plan)
         self.show_status(ClickResult(False, f"{self.session.state} ...", **known))
         self.enable(False)
+        self.app.frames.motion_starts()
         self.set_home_view(False)  # the frames shown while moving are live ones
-        self._next_live = -math.inf
+        self._next_live, self._motion, self._preview_asked = -math.inf, self._motion + 1, False
 
     def on_chunk(self, clock) -> None:
         """Between physics chunks: the 3-D view follows the needle, and the camera shows a live preview once
         ``clock()`` (the runner's wall clock, s) has reached :data:`LIVE_PERIOD` after the start of the last one.
 
-        A preview that took longer than the period (a busy machine) waits a quarter as long again after its end,
-        so the physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed.
-        The preview is not the session's frame: clicks are refused while the needle moves, and the full-size
-        frame is rendered at rest (``on_finish``).
+        In the page's motion (a task on the loop) the preview is rendered by the render worker, one at a time
+        (frames are dropped, never queued) and shown when it arrives if the needle still moves; the 3-D view is
+        updated in a callback of its own (meshcat's round trip takes 4 to 10 ms): no one callback holds the loop
+        for physics, a render and the 3-D view. Elsewhere (a script, no worker) the preview renders here, and one
+        that took longer than the period (a busy machine) waits a quarter as long again after its end, so the
+        physics keeps at least a fifth of the wall time: frames are dropped, the motion is not slowed. A preview
+        is never the session's frame: clicks are refused while the needle moves, and the full-size frame is
+        rendered at rest (``on_finish``).
         """
         if not self.app.live:
             return
+        task, sim = self.session.task, self.session.sim
+        in_page = task is not None and task is _current_task()  # the page's motion, a task on the loop
         if self.app.viewer is not None:
-            self.app.viewer.show(self.session.sim.q)
+            if in_page:
+                task.get_loop().call_soon(self._show_3d, sim.q)
+            else:
+                self.app.viewer.show(sim.q)
         start = clock()
-        if start < self._next_live:
+        if start < self._next_live or self._preview_asked:
             return
-        self.image.value = jpeg(_picture(self.session.sim.render(self.preview_camera()), self.mode.value,
-                                         self.session.sim, self.marker))
+        worker = self.app.frames.page_worker() if in_page else None
+        if worker is not None and self.app.frames.serving:
+            self._preview_asked, self._next_live = True, start + LIVE_PERIOD
+            preview = asyncio.wrap_future(worker.render(sim, camera=self.preview_camera()))
+            preview.add_done_callback(lambda done, motion=self._motion: self._show_preview(done, motion))
+            return
+        self.image.value = jpeg(_picture(sim.render(self.preview_camera()), self.mode.value, sim, self.marker))
         took = clock() - start
         self._next_live = start + max(LIVE_PERIOD, 1.25 * took)
+
+    def _show_preview(self, done: asyncio.Future, motion: int) -> None:
+        """A preview from the worker has arrived: shown if its motion still runs (a failed one is dropped: the
+        frame at rest finds a stopped worker and says so)."""
+        if motion != self._motion:
+            return
+        self._preview_asked = False
+        if done.cancelled() or done.exception() is not None or not self.session.busy or self.image.comm is None:
+            return
+        self.image.value = jpeg(_picture(done.result(), self.mode.value, self.session.sim, self.marker))
+
+    def _show_3d(self, q: np.ndarray) -> None:
+        """The 3-D view at ``q``, unless the app has closed meanwhile."""
+        if self.image.comm is not None:  # the widgets are closed with the app (and its viewer)
+            self.app.viewer.show(q)
 
     def preview_camera(self) -> PinholeCamera:
         """The live preview's camera: the sim's, scaled to :data:`LIVE_WIDTH` px wide (never enlarged)."""
@@ -551,6 +748,24 @@ class ClickView:
             widget.close()
 
 
+def _render_here(sim: RCMSim, home_view: bool) -> Frame:
+    """The camera's frame rendered in this process: from the home pose (``home_view``) or where the robot is."""
+    return render_from(sim, sim.params.home) if home_view else sim.render()
+
+
+def _running_loop() -> asyncio.AbstractEventLoop | None:
+    """The event loop running in this thread (a kernel's, Voila's), or None (a script)."""
+    try:
+        return asyncio.get_running_loop()
+    except RuntimeError:
+        return None
+
+
+def _current_task() -> asyncio.Task | None:
+    """The asyncio task running now, or None (no task, or no event loop)."""
+    return asyncio.current_task() if _running_loop() is not None else None
+
+
 def _offered(options: dict, value, label: str) -> dict:
     """A menu's options: ``options``, with ``value`` first under ``label`` when it is not one of them."""
     return dict(options) if value in options.values() else {label: value, **options}
@@ -572,16 +787,18 @@ def _picture(frame: Frame, mode: str, sim: RCMSim, marker: np.ndarray | None) ->
 
 
 def status_html(r: ClickResult, moving: str | None, home_view: bool, clicks: int, frame: Frame | None,
-                view_off: str | None) -> str:
+                view_off: str | None, pending: bool = False, render_note: str | None = None) -> str:
     """The status panel: a table of ``r``'s fields, the state (``moving``: what the motion does, None: idle),
-    which frame is on screen, the click count and ``view_off`` (why the 3-D view is off, or None)."""
+    which frame is on screen (``pending``: a new one is being rendered), the click count, ``view_off`` (why the
+    3-D view is off, or None) and ``render_note`` (why full frames render on the kernel's loop, or None)."""
 
     def mm(p):
         return "" if p is None else ", ".join(f"{1e3 * x:.3f}" for x in p)
 
     rows = [
         ("state", "state", "moving" if moving else "idle", moving or ""),
-        ("image", "image", "from the home pose" if home_view else "the camera now",
+        ("image", "image", "being rendered" if pending else "from the home pose" if home_view else "the camera now",
+         "the live preview until the full-resolution frame is shown; clicks wait for it" if pending else
          "the needle rests elsewhere; clicks are read from this view" if home_view else ""),
         ("clicks", "clicks", str(clicks), "clicks and home moves so far, refused ones included"),
         ("pixel", "clicked pixel (u, v)", "" if r.pixel is None else f"{r.pixel[0]:.2f}, {r.pixel[1]:.2f}",
@@ -599,6 +816,8 @@ def status_html(r: ClickResult, moving: str | None, home_view: bool, clicks: int
     ]
     if view_off:
         rows.append(("view3d", "3-D view", "off", view_off))
+    if render_note:
+        rows.append(("renderer", "full frames", "in the kernel", render_note))
     body = "".join(
         f'<tr><th style="text-align:left;padding-right:1em;vertical-align:top">{html.escape(label)}</th>'
         f'<td data-field="{key}" style="padding-right:1em;overflow-wrap:anywhere">{html.escape(value)}</td>'
