@@ -137,6 +137,11 @@ class ClickApp:
         Render the full frames the page asks for in a :class:`~rcm_edu.render_worker.RenderWorker` process, off
         the event loop (:class:`CameraFrames`; started with the first motion or control used in a kernel). False,
         or where none can start: on the loop.
+    camera_model : rcm_edu.pipeline.CameraModel, optional
+        Read clicks through this model instead of the simulator's truth, e.g.
+        ``rcm_edu.calibration.CalibratedCamera.from_result(estimate_camera(sim))``: the image of the
+        imperfect camera, a robust measured depth, and in each result the honest tip error (``true_error``).
+        Its frames are rendered on the loop (no worker: the worker renders the sim's own camera).
 
     Attributes
     ----------
@@ -167,7 +172,7 @@ class ClickApp:
     """
 
     def __init__(self, sim: RCMSim | None = None, viewer=None, *, camera=None, seed: int = 0, speed: float = 1.0,
-                 live: bool = True, ik=kinematics.ik, worker: bool = True):
+                 live: bool = True, ik=kinematics.ik, worker: bool = True, camera_model=None):
         where = "ClickApp"
         instance(sim, (RCMSim, type(None)), "sim", where)
         if sim is not None and sim.closed:
@@ -184,8 +189,8 @@ class ClickApp:
         self._own_sim = sim is None
         sim = RCMSim(camera=camera, seed=seed) if sim is None else sim
         sim.set_robot_collisions(False)
-        self.frames = CameraFrames(self, use_worker)
-        self.session = ClickSession(sim, ik=ik, speed=speed, on_finish=self.frames.at_rest)
+        self.frames = CameraFrames(self, use_worker and camera_model is None)  # a worker renders the sim's camera
+        self.session = ClickSession(sim, ik=ik, camera_model=camera_model, speed=speed, on_finish=self.frames.at_rest)
         self._own_viewer = viewer is None
         if viewer is None:
             from .viz import Viewer

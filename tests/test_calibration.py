@@ -140,6 +140,62 @@ def test_hand_eye_recovers_a_known_X_from_synthetic_AX_XB():
     np.testing.assert_allclose(estimate, X, atol=1e-6)
 
 
+def _roll_deg(T_c_cam, params) -> float:
+    """The turn (degrees) of ``C_cam T``'s optical frame about its own z axis (the needle's), from the seed's."""
+    R = mounting(params)[:3, :3].T @ T_c_cam[:3, :3]
+    return math.degrees(math.atan2(R[1, 0], R[0, 0]))
+
+
+ROLL = mounting(rotation_deg=2.0, axis=(0.0, 0.0, 1.0))  # the camera turned 2 degrees about the needle
+
+
+def test_the_seeds_a_b_model_cannot_express_a_roll():
+    """Whatever a and b, the seed's C_cam T is a pure shift: its rotation is the identity, 2 degrees off ROLL."""
+    from rcm_edu.params import RCMParams
+
+    for a, b in [(0.1, 0.02), (0.05, 0.0), (0.2, 0.03)]:
+        T = mounting(RCMParams(a=a, b=b))
+        np.testing.assert_array_equal(T[:3, :3], np.eye(3))
+        assert rotation_angle_deg(T[:3, :3].T @ ROLL[:3, :3]) == pytest.approx(2.0)
+
+
+def test_calibration_recovers_a_roll_from_the_robots_own_poses_and_noisy_corners(sim):
+    """The views the robot can reach (plan_views), the corners OpenCV's projectPoints puts through a lens and a
+    camera turned 2 degrees about the needle, plus 0.15 px noise: calibrate_corners finds the roll."""
+    from rcm_edu.calibration import calibrate_corners, plan_views
+
+    board = Checkerboard()
+    rng = np.random.default_rng(8)
+    qs = plan_views(sim.params, sim.camera, board, 20, rng)
+    T_world_board = np.eye(4)
+    T_world_board[:3, 3] = [*board.center, board.height]
+    local = board.object_points() - T_world_board[:3, 3]
+    corners = []
+    for q in qs:
+        truth = np.linalg.inv(fk(q, sim.params) @ ROLL) @ T_world_board
+        seen = cv2.projectPoints(local, cv2.Rodrigues(truth[:3, :3])[0], truth[:3, 3], LENS.K, LENS.distortion)[0]
+        corners.append(seen[:, 0] + rng.normal(0.0, 0.15, seen[:, 0].shape))
+    result = calibrate_corners(sim, qs, corners, board)
+    assert result.ok and result.error is None  # no truth given
+    assert _roll_deg(ROLL, sim.params) == pytest.approx(2.0)
+    assert _roll_deg(result.T_c_cam, sim.params) == pytest.approx(2.0, abs=0.05)
+    assert rotation_angle_deg(ROLL[:3, :3].T @ result.T_c_cam[:3, :3]) < 0.1
+    assert np.linalg.norm(result.T_c_cam[:3, 3] - ROLL[:3, 3]) < 5e-4
+    assert math.hypot(result.camera.cx - LENS.cx, result.camera.cy - LENS.cy) < 1.0
+
+
+@pytest.mark.slow
+def test_estimate_camera_recovers_a_roll_of_the_mounting_from_rendered_views(sim):
+    """The rendered images of a camera turned 2 degrees about the needle: estimate_camera finds the turn."""
+    from dataclasses import replace
+
+    truth = replace(CameraTruth.realistic(sim, seed=1), T_c_cam=ROLL)
+    result = estimate_camera(sim, n_views=20, seed=1, truth=truth)
+    assert result.ok, result.message
+    assert _roll_deg(result.T_c_cam, sim.params) == pytest.approx(2.0, abs=0.05)
+    assert result.error.rotation_deg < 0.05 and result.error.translation_mm < 0.5
+
+
 def test_motion_axis_spread_is_zero_for_turns_about_one_axis():
     rng = np.random.default_rng(5)
     base = _random_pose(rng)
@@ -157,9 +213,12 @@ def test_rotation_angle_of_a_known_turn():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", range(8))
 def test_estimate_camera_recovers_the_truth_with_every_imperfection_on(sim, seed):
-    """20 views, blur 0.8 px, noise 2 grey levels, k1 = -0.12, a mounting turned by 1 degree: the issue's bounds."""
+    """20 views, blur 0.8 px, noise 2 grey levels, k1 = -0.12, a mounting turned by 1 degree: the issue's bounds.
+
+    Eight seeds, each its own truth (intrinsics, distortion, mounting) and views: about 40 s each on 2 cores.
+    """
     q_before = sim.q
     result = estimate_camera(sim, n_views=20, seed=seed)
     assert result.ok, result.message
@@ -192,7 +251,8 @@ def test_motions_about_one_axis_are_refused_with_a_message(sim):
     from rcm_edu.calibration import board_views
 
     base = board_views(sim.params, sim.camera, board, 1, np.random.default_rng(0))[0]
-    poses = [[base[0], base[1] + t, base[2] + s] for t in (-0.06, -0.03, 0.0, 0.03, 0.06) for s in (0.0, 0.02)]
+    # pitch and insertion only; pitched up, the board stays clear of the needle at the image's bottom
+    poses = [[base[0], base[1] + t, base[2] + s] for t in (-0.05, -0.04, -0.03, -0.02, -0.01) for s in (0.0, 0.01)]
     result = estimate_camera(sim, poses=poses, board=board)
     assert not result.ok and result.T_c_cam is None and result.error is None
     assert "one axis" in result.message
@@ -332,3 +392,76 @@ def test_first_order_budget_agrees_with_monte_carlo_within_20_percent():
 def test_bad_input_raises_a_value_error_naming_the_argument(sim, call, match):
     with pytest.raises(ValueError, match=match):
         call(sim)
+
+
+# --- the checkers of notebook 07's exercises ----------------------------------------------------------------------
+
+
+def _pivot_normal_equations(n, d, p):
+    """A valid alternative to lstsq: the 4x4 normal equations of p_i = c + (d_i + delta) n_i, solved."""
+    A = np.hstack([np.tile(np.eye(3), (len(n), 1)), n.reshape(-1, 1)])
+    return np.linalg.solve(A.T @ A, A.T @ (p - d[:, None] * n).ravel())[:3]
+
+
+@pytest.mark.parametrize("answer, passes", [
+    (lambda n, d, p: pivot_calibration(n, d, p, 3e-4).centre, True),
+    (_pivot_normal_equations, True),
+    (lambda n, d, p: np.mean(p - d[:, None] * n, axis=0), False),  # the insertion offset left out
+    (lambda n, d, p: np.linalg.lstsq(np.hstack([np.tile(np.eye(3), (len(n), 1)), n.reshape(-1, 1)]),
+                                     p.ravel(), rcond=None)[0][:3], False),  # the insertions not subtracted
+    (lambda n, d, p: np.mean(p, axis=0), False),  # the tips' centroid
+])
+def test_check_pivot_accepts_least_squares_and_rejects_plausible_mistakes(answer, passes):
+    from rcm_edu.calibration import check_pivot
+
+    assert check_pivot(answer).ok is passes
+
+
+@pytest.mark.parametrize("answer, passes", [
+    (lambda J, s: math.sqrt(float(np.trace(click_covariance(J, s)[0]))), True),
+    (lambda J, s: float(np.sqrt(np.sum((np.linalg.norm(J, axis=0) * s) ** 2))), True),  # term by term
+    (lambda J, s: float(np.sum(np.linalg.norm(J, axis=0) * s)), False),  # sizes added, not variances
+    (lambda J, s: float(np.sqrt(np.trace(J @ np.diag(s) @ J.T))), False),  # sigmas not squared
+    (lambda J, s: float(np.max(np.linalg.norm(J, axis=0) * s)), False),  # the largest term alone
+])
+def test_check_tip_spread_accepts_the_rms_and_rejects_plausible_mistakes(answer, passes):
+    from rcm_edu.calibration import check_tip_spread
+
+    assert check_tip_spread(answer).ok is passes
+
+
+# --- clicks through a calibrated camera -----------------------------------------------------------------------------
+
+
+def test_a_model_calibrated_at_1280_reads_a_640_image_as_its_truth_does(sim):
+    """The truth and the model are the same camera (calibrated at 1280x720) on a 640x360 sim: both are resized,
+    so the point the model reads at a pixel with exact depth is the point the truth's frame sees there."""
+    from dataclasses import replace
+
+    from rcm_edu import CameraSpec
+    from rcm_edu.calibration import CalibratedCamera
+
+    truth = replace(CameraTruth.realistic(sim, seed=4), depth=None)
+    model = CalibratedCamera(truth.camera, truth.T_c_cam, truth)
+    with RCMSim(camera=CameraSpec(640, 360)) as small:
+        small.reset(small.params.home)
+        frame, true = model.frames_at(small, small.params.home)
+        assert (frame.camera.width, frame.camera.height) == (true.camera.width, true.camera.height) == (640, 360)
+        assert frame.camera.fx == pytest.approx(truth.camera.fx / 2)
+        np.testing.assert_allclose(frame.T_world_cam, true.T_world_cam, atol=1e-6)
+        v, u = np.argwhere(np.isin(true.seg, small.target_ids))[::37].T
+        seen = frame.pixel_to_world(u, v)
+        np.testing.assert_allclose(seen, true.pixel_to_world(u, v), atol=1e-6)
+        # oracle: the 1280x720 lens (OpenCV) through the same point of the sensor, (u + 1/2) 2 - 1/2, cast exactly
+        from oracles import ray_hits
+
+        full = np.column_stack([(u + 0.5) * 2 - 0.5, (v + 0.5) * 2 - 0.5])
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-14)
+        xy = cv2.undistortPoints(full[:, None], truth.camera.K, truth.camera.distortion, criteria=criteria)[:, 0]
+        T = small.link_pose(small.tip_link) @ truth.T_c_cam
+        rays = np.column_stack([xy, np.ones(len(xy))]) @ T[:3, :3].T
+        t, _ = ray_hits(small.scene, T[:3, 3], rays)
+        miss = np.linalg.norm(seen - (T[:3, 3] + t[:, None] * rays), axis=1)
+        assert len(miss) > 50 and np.median(miss) < 3e-4 and np.mean(miss < 2e-3) > 0.9  # rendered depth; edges
+        z, how = model.depth_at(frame, float(u[0]), float(v[0]))
+        assert z == frame.depth[v[0], u[0]] and "exact" in how
