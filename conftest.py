@@ -16,6 +16,9 @@ and not on a student's machine:
 Every notebook's kernel (the one nbval runs the notebook in) is then asked what it uses; a
 notebook whose kernel still runs on the default paths fails, and the terminal summary logs
 what each kernel reported.
+
+Notebooks in :data:`SLOW_NOTEBOOKS` are marked ``slow``: ``make test`` (its 5-minute budget) leaves them to
+``make test-slow``; ``make test-numerics`` runs every notebook.
 """
 
 import importlib.util
@@ -32,6 +35,9 @@ collect_ignore = ["rcm_edu/__main__.py"]
 # (`make test-core`: numpy, sympy, pytest) they are declared here instead, inert, so that warnings-as-errors does
 # not refuse them as unknown.
 TIMEOUT_PLUGIN_MISSING = importlib.util.find_spec("pytest_timeout") is None
+
+#: Notebooks whose nbval run takes most of a minute (07 calibrates a camera from 20 rendered views, about 35 s).
+SLOW_NOTEBOOKS = {"07_calibration.ipynb"}
 
 NUMPY_FEATURE = "X86_V3"
 AVX2_KERNELS = {"haswell", "zen", "skylakex", "cooperlake", "sapphirerapids"}
@@ -59,6 +65,12 @@ def pytest_configure(config):
         config.pluginmanager.register(OtherCodePaths(), "other-code-paths")
     if TIMEOUT_PLUGIN_MISSING:
         config.addinivalue_line("markers", "timeout(seconds): pytest-timeout's limit (inert: it is not installed)")
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if item.path.suffix == ".ipynb" and item.path.name in SLOW_NOTEBOOKS:
+            item.add_marker(pytest.mark.slow)
 
 
 def openblas_architecture():
