@@ -274,7 +274,7 @@ def accuracy_rows(app):
     return [
         accuracy_row("app", f"click-to-tip vs exact box surface ({len(box_err)} box clicks)", box_err, note=note),
         accuracy_row("app", f"click-to-tip vs true sphere ({len(sphere_err)} sphere clicks)", sphere_err,
-                     note="the sphere is rendered as a polyhedron inside it (notebook 03)"),
+                     note="the sphere is rendered as a polyhedron inside it (notebook 03x)"),
         accuracy_row("app", "click-to-tip vs the clicked (rendered) point, all clicks", clicked_err,
                      note="the controller's share of the error"),
     ]
