@@ -110,7 +110,7 @@ def test_run_all_in_04_leaves_a_live_app_a_click_moves_the_tip_and_look_from_hom
         image.wait_for(state="visible", timeout=60_000)
         wait_for(lambda: image.evaluate("e => e.complete && e.naturalWidth") == size[0], timeout=60,
                  message="the camera image")
-        assert output_of(page, "app = rcm_edu.ClickApp()").locator(".rcm-camera").is_visible()  # section 1's view
+        assert output_of(page, "app = rcm_edu.ClickApp(").locator(".rcm-camera").is_visible()  # section 1's view
         assert field(app, "message").startswith("home:") and field(app, "state") == "idle"
         assert page.get_by_text(NEWS).count() == 0
         before = layout(app)
