@@ -13,6 +13,7 @@ import numpy as np
 import pybullet
 import pytest
 
+from benchmarks.bench_control import CommandOnly
 from rcm_edu import (
     InputError,
     JointLimitError,
@@ -730,30 +731,18 @@ def test_command_on_floats_and_command_give_the_written_law_on_random_states(sim
     assert ((saturated > 50) & (saturated < 250)).all()  # each joint both clipped and followed the law
 
 
-class Through:
-    """A controller with only the protocol's command(step), around one of the package's: the loop's general path."""
-
-    def __init__(self, inner):
-        self.inner, self.name = inner, inner.name
-
-    def reset(self):
-        self.inner.reset()
-
-    def command(self, step):
-        return self.inner.command(step)
-
-
 def test_the_loop_on_floats_logs_what_the_general_path_logs(sim):
     """One move under a payload (the integral at work), with the default controller and with PD + gravity: the
     package's controllers, which the loop asks on floats, and the same controllers through command(step) alone
-    (Through: a ControlStep per step) give the same log, bit for bit; PyBullet's tip link agrees with it."""
+    (CommandOnly, the benchmark's: a ControlStep per step) give the same log, bit for bit; PyBullet's tip link
+    agrees with it."""
     q0, p1 = spec_moves(1, seed=13)[0]
     traj = c.quintic(q0, ik(p1, P, q_ref=q0), None, c.velocity_limits(), sim.acceleration_limits())
     sim.set_payload(0.02)
     try:
         for ctrl in (sim.default_controller(), c.PDGravity(*c.gains_for_move(traj, sim.model, integral_ratio=0.5))):
             logs = []
-            for controller in (ctrl, Through(ctrl)):
+            for controller in (ctrl, CommandOnly(ctrl)):
                 sim.reset(q0)
                 logs.append(sim.run(traj, controller, hold=0.3))
             assert logs[1].controller == ctrl.name

@@ -305,16 +305,19 @@ def test_css_to_pixel_refuses_a_position_whose_pixel_overflows():
 # --- clicks through a camera model (issue 17, deliverable 3) ------------------------------------
 
 
-def _box_clicks(session, sim):
-    """Click the centre pixel of each box in turn from the home pose; the results."""
-    results = []
+def _each_box(session, sim):
+    """Each box's body in turn, the robot back at home and its frame the session's before each."""
     for body, shape in zip(sim.target_ids, sim.scene.targets, strict=True):
         if type(shape).__name__ != "Box":
             continue
         run_to_end(session.home_steps())
         session.frame = sim.render()
-        results.append(session.click(*centre_pixel(session.frame, body)))
-    return results
+        yield body
+
+
+def _box_clicks(session, sim):
+    """Click the centre pixel of each box in turn from the home pose; the results."""
+    return [session.click(*centre_pixel(session.frame, body)) for body in _each_box(session, sim)]
 
 
 def test_the_ideal_camera_model_leaves_clicks_as_they_are(sim):
@@ -361,11 +364,7 @@ def test_a_camera_model_reports_the_tip_error_the_truth_knows(sim, calibrated):
         CalibratedCamera(sim.camera, mounting_of(sim), truth, "nominal model")
     session = ClickSession(sim, speed=math.inf, camera_model=model)
     errors = []
-    for body, shape in zip(sim.target_ids, sim.scene.targets, strict=True):
-        if type(shape).__name__ != "Box":
-            continue
-        run_to_end(session.home_steps())
-        session.frame = sim.render()
+    for body in _each_box(session, sim):
         assert session.truth_frame is not None and np.array_equal(session.frame.rgb, session.truth_frame.rgb)
         pixel = centre_pixel(session.frame, body)
         exact = _true_point(sim, truth, pixel)
